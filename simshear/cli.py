@@ -230,6 +230,110 @@ def study(
         typer.echo(line)
 
 
+JobsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--jobs", "-j", help="local worker processes, one run and one numba thread each [default: the cores]"
+    ),
+]
+DaskOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--dask",
+        metavar="ADDRESS",
+        help="submit the runs to a dask.distributed scheduler; 'local' starts a LocalCluster",
+    ),
+]
+
+
+def _executor(jobs: int | None, dask: str | None):
+    from simshear.executors import Dask, Local, check_jobs, default_jobs
+
+    n = check_jobs(jobs if jobs is not None else default_jobs())
+    return Dask(dask, n) if dask else Local(n)
+
+
+@app.command()
+def sweep(
+    base: Annotated[Path, typer.Argument(help="YAML config file of the base run")],
+    grid: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--grid",
+            "-g",
+            metavar="KEY=V1,V2,...",
+            help="a config key and its values; repeatable (cartesian product)",
+        ),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="sweep directory [default: <name>_sweep]")
+    ] = None,
+    seeds: Annotated[
+        int | None, typer.Option("--seeds", help="realisations: seeds 1..N of the specimen")
+    ] = None,
+    replicas: Annotated[
+        int | None, typer.Option("--replicas", "-r", help="realisations: R seeds from the config's seed on")
+    ] = None,
+    set_: SetOpt = None,
+    jobs: JobsOpt = None,
+    dask: DaskOpt = None,
+    print_commands: Annotated[
+        bool,
+        typer.Option(
+            "--print-commands", help="print one 'simshear run ...' line per missing run; run nothing"
+        ),
+    ] = False,
+    index: Annotated[
+        int | None, typer.Option("--index", help="run the I-th run alone (0-based; a SLURM array task)")
+    ] = None,
+    count: Annotated[bool, typer.Option("--count", help="print the number of runs and exit")] = False,
+    collect: Annotated[
+        bool, typer.Option("--collect", help="write runs.csv from the run files; run nothing")
+    ] = False,
+    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="run failed runs again")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="print nothing but errors and the result")
+    ] = False,
+) -> int:
+    """Parameter sweep: the cartesian product of the grids times the realisations, one run file per
+    resolved config in DIR/<hash>.h5 and one row per run in DIR/runs.csv; reruns do only what is missing."""
+    from simshear import sweep as sw
+    from simshear.config import read_yaml
+
+    modes = [
+        m
+        for m, on in (
+            ("--print-commands", print_commands),
+            ("--index", index is not None),
+            ("--count", count),
+            ("--collect", collect),
+            ("--dask", dask is not None),
+        )
+        if on
+    ]
+    if len(modes) > 1:
+        raise ConfigError(f"{' and '.join(modes)}: give at most one of them")
+    if out is None:
+        out = Path(f"{read_yaml(base).get('name', base.stem)}_sweep")
+    plan = sw.plan_sweep(base, grid or [], out, overrides=set_ or [], seeds=seeds, replicas=replicas)
+    if count:
+        typer.echo(len(plan.runs))
+        return 0
+    if print_commands:
+        for line in sw.commands(plan, retry_failed):
+            typer.echo(line)
+        return 0
+    if index is not None:
+        result = sw.run_index(plan, index, retry_failed)
+    elif collect:
+        result = sw.collect(plan)
+    else:
+        result = sw.run_sweep(plan, _executor(jobs, dask), retry_failed, quiet)
+    for line in result.lines():
+        typer.echo(line)
+    return result.exit_code
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: runs the app and maps errors to exit codes without tracebacks."""
     args = sys.argv[1:] if argv is None else argv

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import signal
+import threading
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -699,6 +700,10 @@ class _signals:
         self.saved: dict[int, Any] = {}
 
     def __enter__(self):
+        # only the main thread may install handlers; a run in a worker thread (a dask worker runs its
+        # tasks in threads) is stopped by its worker process instead
+        if threading.current_thread() is not threading.main_thread():
+            return self
         for s in (signal.SIGINT, signal.SIGTERM):
             self.saved[s] = signal.signal(s, self.handler)
         return self
