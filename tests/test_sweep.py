@@ -1,0 +1,378 @@
+"""`simshear sweep`: plan and hashing, bad grids, reruns, interruption (SIGINT, SIGKILL of a worker) and
+the executors (-j 2, --print-commands | sh, --index, --dask local) giving identical runs.csv.
+
+The sweep is a 2 x 2 grid (shear.friction, shear.normal_stress) x 2 seeds of the tiny config, sheared
+to gamma = 0.02 to keep the suite fast. Run files are compared dataset by dataset (not byte by byte:
+the status attributes hold wall-clock timings, and checkpoints are written at wall-clock intervals, so
+/simshear/checkpoint is left out; every other dataset, the config, series, frames and contacts, must
+be bit-identical).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from simshear import config as cfgmod
+from simshear import sweep as sw
+from simshear.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = str(ROOT / "configs" / "tiny.yaml")
+SHORT = ["--set", "shear.target_shear_strain=0.02", "--set", "output.frame_strains=[0.0,0.02]"]
+GRID = ["-g", "shear.friction=0.3,0.5", "-g", "shear.normal_stress=100e3,130e3", "--seeds", "2"]
+N_RUNS = 8
+
+
+def sweep_cli(out: Path, *args: str, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
+    """`simshear sweep` of the test sweep into `out`, in a subprocess."""
+    return subprocess.run(
+        [sys.executable, "-m", "simshear", "sweep", TINY, *GRID, *SHORT, "-o", str(out), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
+
+
+def _env() -> dict[str, str]:
+    """The environment with this interpreter's scripts (simshear) first on PATH."""
+    env = dict(os.environ)
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    return env
+
+
+def datasets(path: Path) -> dict[str, np.ndarray]:
+    """Every dataset of a run file but the checkpoint (see the module docstring)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and not name.startswith("simshear/checkpoint"):
+                out[name] = np.asarray(obj[()])
+
+        f.visititems(visit)
+    return out
+
+
+def assert_same_runs(a: Path, b: Path) -> None:
+    fa, fb = sorted(a.glob("*.h5")), sorted(b.glob("*.h5"))
+    assert [p.name for p in fa] == [p.name for p in fb]
+    for pa, pb in zip(fa, fb, strict=True):
+        da, db = datasets(pa), datasets(pb)
+        assert da.keys() == db.keys(), pa.name
+        for k in da:
+            eq = np.array_equal(da[k], db[k], equal_nan=da[k].dtype.kind == "f")
+            assert eq, f"{pa.name}: dataset {k} differs"
+
+
+def states(out: Path) -> dict[str, str]:
+    res = {}
+    for p in out.glob("*.h5"):
+        with h5py.File(p, "r") as f:
+            res[p.stem] = str(f["simshear/status"].attrs["state"])
+    return res
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """The uninterrupted sweep, in this process's executor (-j 1)."""
+    out = tmp_path_factory.mktemp("sweep") / "ref"
+    r = sweep_cli(out, "-j", "1")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Plan and hashing
+
+
+def test_split_values_keeps_lists_whole():
+    assert sw.split_values("0.3, 0.5") == ["0.3", "0.5"]
+    assert sw.split_values("[10,20],[20,30]") == ["[10,20]", "[20,30]"]
+
+
+def test_config_hash_ignores_the_label_and_follows_every_value():
+    a = cfgmod.load(TINY)
+    assert sw.config_hash(a) == sw.config_hash(a.model_copy(update={"name": "other"}))
+    b = cfgmod.load(TINY, ["shear.friction=0.41"])
+    assert sw.config_hash(a) != sw.config_hash(b)
+    assert len(sw.config_hash(a)) == sw.HASH_DIGITS
+
+
+def test_plan_is_the_product_times_the_seeds(tmp_path):
+    grids = ["shear.friction=0.3,0.5", "specimen.counts=[30,20,10],[32,20,8]"]
+    plan = sw.plan_sweep(TINY, grids, tmp_path, seeds=3)
+    assert len(plan.runs) == 2 * 2 * 3
+    assert plan.keys == ["shear.friction", "specimen.counts", "seed"]
+    assert [r.values["seed"] for r in plan.runs[:3]] == [1, 2, 3]
+    assert plan.runs[3].values == {"shear.friction": 0.3, "specimen.counts": [32, 20, 8], "seed": 1}
+    assert len({r.hash for r in plan.runs}) == len(plan.runs)
+    for r in plan.runs:  # the stored config hashes to the file name, and runs one numba thread
+        assert r.path == tmp_path / f"{r.hash}.h5"
+        assert sw.config_hash(r.config) == r.hash
+        assert r.config.numerics.threads == 1
+        assert r.config.name == f"tiny_{r.hash}"
+    assert not any(tmp_path.iterdir())  # planning writes nothing
+    reps = sw.plan_sweep(TINY, [], tmp_path, replicas=2)
+    assert [r.values["seed"] for r in reps.runs] == [3, 4]  # the config's seed (3) and the next
+
+
+@pytest.mark.parametrize(
+    "grid, needle",
+    [
+        ("shear.frction=0.3,0.4", "shear.frction: unknown key"),
+        ("shear.friction=", "--grid shear.friction: empty value"),
+        ("shear.friction=0.3,,0.4", "--grid shear.friction: empty value"),
+        ("shear.friction=0.3,-1", "--grid shear.friction=-1"),
+        ("duration=1,2", "duration: unknown key"),  # a key of the particles scene
+        ("shear.friction=0.3,0.3", "value 0.3 is given twice"),
+        ("name=a,b", "--grid name"),
+        ("shear.friction", "expected KEY=V1,V2"),
+    ],
+)
+def test_bad_grids_exit_2_before_any_run_naming_the_key(tmp_path, grid, needle):
+    out = tmp_path / "sweep"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "simshear",
+            "sweep",
+            TINY,
+            "-g",
+            "shear.normal_stress=1e5",
+            "-g",
+            grid,
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2, r.stderr
+    assert needle in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not out.exists()  # nothing ran, nothing was written
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        ({"seeds": 0}, "--seeds 0"),
+        ({"replicas": 10**9}, "--replicas 1000000000"),
+        ({"seeds": 2, "replicas": 2}, "one of"),
+    ],
+)
+def test_realisations_are_bounded(tmp_path, kwargs, needle):
+    with pytest.raises(ConfigError, match=needle):
+        sw.plan_sweep(TINY, [], tmp_path, **kwargs)
+
+
+def test_oversized_plan_is_refused(tmp_path):
+    grids = [f"shear.friction={','.join(str(0.01 * k) for k in range(1, 101))}"]
+    with pytest.raises(ConfigError, match="at most 10,000"):
+        sw.plan_sweep(TINY, grids, tmp_path, seeds=101)
+
+
+# ---------------------------------------------------------------------------------------------
+# Runs, reruns, runs.csv
+
+
+def test_sweep_writes_one_file_per_config_and_runs_csv(reference):
+    assert len(list(reference.glob("*.h5"))) == N_RUNS
+    assert set(states(reference).values()) == {"complete"}
+    with (reference / "runs.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == N_RUNS
+    assert {"shear.friction", "shear.normal_stress", "seed", "status", "peak_stress_ratio"} <= set(rows[0])
+    assert {(r["shear.friction"], r["shear.normal_stress"], r["seed"]) for r in rows} == {
+        (f, s, k) for f in ("0.3", "0.5") for s in ("100000.0", "130000.0") for k in ("1", "2")
+    }
+    for r in rows:
+        assert r["status"] == "complete" and r["exit_code"] == "0"
+        assert 0.0 < float(r["peak_stress_ratio"]) < 1.0
+        assert (reference / f"{r['hash']}.h5").exists()
+        stored = cfgmod.loads(h5py.File(reference / f"{r['hash']}.h5")["parameters/config_yaml"][()].decode())
+        assert sw.config_hash(stored) == r["hash"]
+        assert stored.shear.friction == float(r["shear.friction"])
+    # the summary scalars are those of the analysis (report.analyze_run), not a copy of it
+    from simshear.analysis.report import analyze_run
+
+    first = reference / f"{rows[0]['hash']}.h5"
+    assert float(rows[0]["peak_stress_ratio"]) == analyze_run(first).summary["peak_stress_ratio"]
+
+
+def test_second_sweep_does_no_work(reference):
+    before = {p.name: p.stat().st_mtime_ns for p in reference.glob("*.h5")}
+    csv_before = (reference / "runs.csv").read_text()
+    t0 = time.perf_counter()
+    r = sweep_cli(reference, "-j", "2")
+    assert r.returncode == 0, r.stderr
+    assert "ran 0 now" in r.stdout
+    assert {p.name: p.stat().st_mtime_ns for p in reference.glob("*.h5")} == before
+    assert (reference / "runs.csv").read_text() == csv_before
+    assert time.perf_counter() - t0 < 30  # a scan, no run (a run of the 8 takes several seconds)
+
+
+def test_failed_run_is_reported_and_not_rerun_unless_asked(tmp_path):
+    out = tmp_path / "fail"
+    args = ["-g", "numerics.max_overlap_ratio=0.25,0.002", *SHORT, "-o", str(out), "-j", "1"]
+    cmd = [sys.executable, "-m", "simshear", "sweep", TINY, *args]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 3
+    assert "failed:" in r.stdout and "exit 3: excessive overlap" in r.stdout and "--retry-failed" in r.stdout
+    rows = list(csv.DictReader((out / "runs.csv").open()))
+    assert [(x["status"], x["exit_code"]) for x in rows] == [("complete", "0"), ("failed", "3")]
+    assert "excessive overlap" in rows[1]["message"]
+    failed = out / f"{rows[1]['hash']}.h5"
+    mtime = failed.stat().st_mtime_ns
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 3 and "ran 0 now" in r.stdout
+    assert failed.stat().st_mtime_ns == mtime  # not rerun
+    r = subprocess.run([*cmd, "--retry-failed"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 3 and "ran 1 now" in r.stdout  # rerun (and fails again: it is deterministic)
+    assert failed.stat().st_mtime_ns != mtime
+
+
+# ---------------------------------------------------------------------------------------------
+# Interrupted and killed sweeps
+
+
+def _wait_for(pred, timeout: float = 120.0) -> None:
+    t_end = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > t_end:
+            raise AssertionError("timed out waiting for the sweep")
+        time.sleep(0.05)
+
+
+def _finish_and_compare(out: Path, reference: Path) -> None:
+    """Rerun: only what was not complete runs, complete files are left alone, and the result is the
+    uninterrupted sweep's, dataset for dataset, and its runs.csv byte for byte."""
+    st = states(out)
+    done = {h: (out / f"{h}.h5").stat().st_mtime_ns for h, s in st.items() if s == "complete"}
+    assert len(done) < N_RUNS
+    r = sweep_cli(out, "-j", "2")
+    assert r.returncode == 0, r.stderr
+    assert f"ran {N_RUNS - len(done)} now" in r.stdout
+    assert {h: (out / f"{h}.h5").stat().st_mtime_ns for h in done} == done
+    assert set(states(out).values()) == {"complete"}
+    assert_same_runs(out, reference)
+    assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
+
+
+def test_sigint_stops_the_sweep_with_130_and_a_rerun_finishes_it(tmp_path, reference):
+    out = tmp_path / "int"
+    cmd = [sys.executable, "-m", "simshear", "sweep", TINY, *GRID, *SHORT, "-o", str(out), "-j", "2"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: "complete" in states(out).values() if out.exists() else False)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted by SIGINT" in err and "Traceback" not in err
+    st = states(out)
+    assert "complete" in st.values() and set(st.values()) <= {"complete", "interrupted"}
+    _finish_and_compare(out, reference)
+
+
+def _workers(pid: int) -> list[int]:
+    """The sweep's worker processes (spawned children running multiprocessing's spawn_main)."""
+    kids = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        kids += [int(k) for k in (task / "children").read_text().split()]
+    out = []
+    for k in kids:
+        try:
+            if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes():
+                out.append(k)
+        except OSError:
+            pass
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the workers through /proc (Linux)")
+def test_sigkill_of_a_worker_loses_only_its_run(tmp_path, reference):
+    out = tmp_path / "kill"
+    cmd = [sys.executable, "-m", "simshear", "sweep", TINY, *GRID, *SHORT, "-o", str(out), "-j", "2"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # halfway: some runs complete, and a worker busy with a run that is still running
+    _wait_for(
+        lambda: out.exists() and "complete" in states(out).values() and "running" in states(out).values()
+    )
+    victims = _workers(p.pid)
+    assert victims
+    # a file marked running means a worker is inside that run; kill every worker, so that the busy one
+    # is surely hit (an idle or summarising one loses nothing), and the sweep must replace them
+    for v in victims:
+        os.kill(v, signal.SIGKILL)
+    stdout, err = p.communicate(timeout=180)
+    # the other runs went on, in replacement workers; the sweep reports the lost run and exits 3
+    assert p.returncode == 3, err
+    assert "worker lost" in stdout and "killed by SIGKILL" in stdout
+    assert "Traceback" not in err
+    _finish_and_compare(out, reference)
+
+
+# ---------------------------------------------------------------------------------------------
+# Executors give identical runs.csv
+
+
+def test_two_worker_processes_give_the_same_sweep(tmp_path, reference):
+    out = tmp_path / "j2"
+    r = sweep_cli(out, "-j", "2")
+    assert r.returncode == 0, r.stderr
+    assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
+    assert_same_runs(out, reference)
+
+
+def test_print_commands_piped_to_sh_gives_the_same_sweep(tmp_path, reference):
+    out = tmp_path / "sh"
+    r = sweep_cli(out, "--print-commands")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert len(lines) == N_RUNS and all(x.startswith("simshear run ") for x in lines)
+    assert not list(out.glob("*.h5"))  # printing runs nothing
+    sh = subprocess.run(["sh"], input=r.stdout, capture_output=True, text=True, timeout=300, env=_env())
+    assert sh.returncode == 0, sh.stderr
+    assert sweep_cli(out, "--print-commands").stdout == ""  # nothing left to do
+    r = sweep_cli(out, "--collect")
+    assert r.returncode == 0, r.stderr
+    assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
+    assert_same_runs(out, reference)
+
+
+def test_index_over_every_run_gives_the_same_sweep(tmp_path, reference):
+    out = tmp_path / "idx"
+    r = sweep_cli(out, "--count")
+    assert r.returncode == 0 and r.stdout.strip() == str(N_RUNS)
+    for i in range(N_RUNS):
+        r = sweep_cli(out, "--index", str(i), "-q")
+        assert r.returncode == 0, r.stderr
+    assert not (out / "runs.csv").exists()  # array tasks do not race for runs.csv
+    r = sweep_cli(out, "--index", str(N_RUNS))
+    assert r.returncode == 2 and "from 0 to 7" in r.stderr
+    r = sweep_cli(out, "--collect")
+    assert r.returncode == 0, r.stderr
+    assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
+
+
+def test_dask_local_cluster_gives_the_same_sweep(tmp_path, reference):
+    pytest.importorskip(
+        "dask.distributed", reason="the dask extra is not installed (pip install 'simshear[dask]')"
+    )
+    out = tmp_path / "dask"
+    r = sweep_cli(out, "--dask", "local", "-j", "2")
+    assert r.returncode == 0, r.stderr
+    assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
+    assert_same_runs(out, reference)
