@@ -198,6 +198,29 @@ def dilatancy(
     _analyze(("series", "dilatancy"), runs, out, strains, bins, region, fmt)
 
 
+JobsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--jobs", "-j", help="local worker processes, one run and one numba thread each [default: the cores]"
+    ),
+]
+DaskOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--dask",
+        metavar="ADDRESS",
+        help="submit the runs to a dask.distributed scheduler; 'local' starts a LocalCluster",
+    ),
+]
+
+
+def _executor(jobs: int | None, dask: str | None):
+    from simshear.executors import Dask, Local, check_jobs, default_jobs
+
+    n = check_jobs(jobs if jobs is not None else default_jobs())
+    return Dask(dask, n) if dask else Local(n)
+
+
 @app.command()
 def study(
     config: Annotated[Path, typer.Argument(help="YAML config file of the scene to study")],
@@ -221,36 +244,31 @@ def study(
         ),
     ] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="print nothing but errors")] = False,
+    jobs: Annotated[
+        int | None,
+        typer.Option(
+            "--jobs",
+            "-j",
+            help="local worker processes [default: 1, since the run times are a result of the study and "
+            "runs side by side slow each other down]",
+        ),
+    ] = None,
+    dask: DaskOpt = None,
 ) -> None:
     """Error against run time: run the scene at ladders of accuracy knobs against a reference run."""
     from simshear.study import run_study
 
-    result = run_study(config, knob or [], out, overrides=set_ or [], quiet=quiet, replicas=replicas)
+    result = run_study(
+        config,
+        knob or [],
+        out,
+        overrides=set_ or [],
+        quiet=quiet,
+        replicas=replicas,
+        executor=_executor(jobs if jobs is not None or dask else 1, dask),
+    )
     for line in result.lines():
         typer.echo(line)
-
-
-JobsOpt = Annotated[
-    int | None,
-    typer.Option(
-        "--jobs", "-j", help="local worker processes, one run and one numba thread each [default: the cores]"
-    ),
-]
-DaskOpt = Annotated[
-    str | None,
-    typer.Option(
-        "--dask",
-        metavar="ADDRESS",
-        help="submit the runs to a dask.distributed scheduler; 'local' starts a LocalCluster",
-    ),
-]
-
-
-def _executor(jobs: int | None, dask: str | None):
-    from simshear.executors import Dask, Local, check_jobs, default_jobs
-
-    n = check_jobs(jobs if jobs is not None else default_jobs())
-    return Dask(dask, n) if dask else Local(n)
 
 
 @app.command()

@@ -60,7 +60,7 @@ from simshear import config as cfgmod
 from simshear.analysis.report import QUASI_STATIC_I, inertial_number
 from simshear.analysis.tensors import mean_stress, stress_ratio
 from simshear.config import SimpleShearConfig
-from simshear.errors import ConfigError, SimshearError
+from simshear.errors import ConfigError, Interrupted, SimshearError
 
 KNOBS = ("timestep_factor", "shear_rate", "mass_scaling", "local_damping", "particles")
 DEFAULT_LADDERS: dict[str, list[float]] = {
@@ -104,6 +104,10 @@ THRESHOLDS = {
     "l2_qp": 0.02,
 }
 ACCURATE_SHARE = 0.25
+#: bounds on a study's size: beyond these a typo (`--replicas 1000000000`) is the likely cause
+MAX_REPLICAS = 100
+MAX_LADDER = 20  # values per knob
+MAX_RUNS = 2_000
 
 
 # ---------------------------------------------------------------------------------------------
@@ -121,6 +125,8 @@ def parse_knob(text: str) -> tuple[str, list[float]]:
     parts = [p.strip() for p in raw.split(",") if p.strip()]
     if not parts:
         raise ConfigError(f"--knob {name}: no values given; expected {name}=V1,V2,...")
+    if len(parts) > MAX_LADDER:
+        raise ConfigError(f"--knob {name}: {len(parts)} values; a ladder has at most {MAX_LADDER}")
     values = []
     for p in parts:
         try:
@@ -409,6 +415,8 @@ def _run_one(
     }
     try:
         sim.run()
+    except Interrupted:  # SIGINT/SIGTERM: the file is marked interrupted; the study stops (exit 130)
+        raise
     except SimshearError as exc:  # a numerical failure or a preparation that cannot meet the config
         meta.update(status="failed", message=str(exc).replace("\n", " "))
     wall = wallclock.perf_counter() - t0
@@ -449,6 +457,57 @@ def _failed_meta(cfg: SimpleShearConfig, exc: Exception) -> dict[str, Any]:
     }
 
 
+def _run_task(cfg_yaml: str, path: str, prep: Prepared | None, replica: int) -> dict[str, Any]:
+    """One study run as an executor task (module-level, so it pickles): its meta (the series stay in
+    its file). Raises Interrupted on SIGINT/SIGTERM after the run file is marked interrupted."""
+    meta, _ = _run_one(cfgmod.loads(cfg_yaml), Path(path), True, prep, replica)
+    return meta
+
+
+def _run_settings(settings, base, config_for, runs_dir: Path, replicas: int, quiet: bool, executor):
+    """Prepare the specimens (one per particle multiple, in this process) and run every realisation of
+    every setting with `executor`; {label: [(meta, series or None)] * replicas}, in replica order."""
+    from simshear.executors import Local, Progress, execute
+    from simshear.io.hdf5 import read_run
+
+    specimens: dict[float, Prepared | SimshearError] = {}
+    for _, multiple in settings.values():
+        if multiple not in specimens:
+            prep_cfg = (
+                base if multiple == 1.0 else config_for({"particles": multiple}, f"specimen_{multiple:g}")
+            )
+            try:
+                specimens[multiple] = prepare(prep_cfg, quiet)
+            except Interrupted:
+                raise
+            except SimshearError as exc:
+                specimens[multiple] = exc
+    results: dict[str, list[tuple[dict[str, Any], dict[str, np.ndarray] | None]]] = {}
+    tasks = []
+    for label, (cfg, multiple) in settings.items():
+        prep = specimens[multiple]
+        if isinstance(prep, SimshearError):
+            results[label] = [(_failed_meta(cfg, prep), None)]
+            continue
+        for k in range(replicas):
+            path = runs_dir / (f"{label}.h5" if k == 0 else f"{label}_r{k}.h5")
+            tasks.append((f"{label}#{k}", (cfgmod.dump(cfg), str(path), prep, k)))
+    with Progress(len(tasks), "study", enabled=not quiet) as progress:
+        done = execute(_run_task, tasks, executor or Local(1), progress)
+    for key, (cfg_yaml, path, _, _k) in tasks:
+        label = key.rsplit("#", 1)[0]
+        o = done.get(key)
+        if o is not None and o.status == "ok":
+            meta = o.value
+        else:  # the task raised or its worker died: a failed run of this setting
+            why = o.message if o is not None else "not run"
+            meta = _failed_meta(cfgmod.loads(cfg_yaml), RuntimeError(why))
+            meta["message"] = f"run {Path(path).name}: {why}"
+        series = read_run(path).series if meta["status"] == "ok" else None
+        results.setdefault(label, []).append((meta, series))
+    return results
+
+
 @dataclass
 class StudyResult:
     out_dir: Path
@@ -473,6 +532,7 @@ def run_study(
     quiet: bool = False,
     noise_floor: bool = True,
     replicas: int = 1,
+    executor: Any = None,
 ) -> StudyResult:
     """Run the study and write study.csv, study.md and study.png in `out_dir` (runs in out_dir/runs).
 
@@ -482,16 +542,54 @@ def run_study(
     outputs are means over the realisations, errors differences of the means with standard errors
     from their scatter, and L2 the distance of the ensemble-mean q/p(gamma) curves. `noise_floor`
     (single runs only; replicas measure the noise themselves): also run the reference with its
-    timestep factor x FLOOR_FACTOR to measure the chaotic noise floor of the errors."""
+    timestep factor x FLOOR_FACTOR to measure the chaotic noise floor of the errors. `executor`: where
+    the runs are computed (`simshear.executors.Local(jobs)` or `Dask(address)`; default this process);
+    the specimens are prepared here first and shipped with the runs. SIGINT/SIGTERM raise Interrupted
+    (exit 130) with the finished runs kept in out_dir/runs, which a rerun reuses."""
     replicas = int(replicas)
-    if replicas < 1:
-        raise ConfigError(f"study: --replicas {replicas}: must be an integer >= 1")
+    if not 1 <= replicas <= MAX_REPLICAS:
+        raise ConfigError(f"study: --replicas {replicas}: must be an integer from 1 to {MAX_REPLICAS}")
+    with _sigterm_as_interrupt():
+        try:
+            return _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor)
+        except KeyboardInterrupt:  # SIGINT or SIGTERM outside a run (e.g. while preparing a specimen)
+            raise Interrupted(
+                "study interrupted; its finished runs are kept and a rerun of the same command reuses them"
+            ) from None
+
+
+class _sigterm_as_interrupt:
+    """SIGTERM raises KeyboardInterrupt, as SIGINT does, for the duration of a block (main thread);
+    runs and executors install their own handlers inside it."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.saved = None
+        if threading.current_thread() is threading.main_thread():
+            self.saved = signal.signal(signal.SIGTERM, signal.default_int_handler)
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.saved is not None:
+            signal.signal(signal.SIGTERM, self.saved)
+        return False
+
+
+def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor) -> StudyResult:
     noise_floor = noise_floor and replicas == 1
     overrides = list(overrides or [])
     ladders: dict[str, list[float]] = {}
     for k in knobs:
         name, values = parse_knob(k)
         ladders[name] = sorted(set(ladders.get(name, []) + values))
+        if len(ladders[name]) > MAX_LADDER:
+            raise ConfigError(
+                f"--knob {name}: {len(ladders[name])} values; a ladder has at most {MAX_LADDER}"
+            )
     if not ladders:
         ladders = {k: list(v) for k, v in DEFAULT_LADDERS.items()}
     base = cfgmod.load(config_path, overrides)
@@ -531,31 +629,21 @@ def run_study(
             {**ref_settings, "timestep_factor": ref_settings["timestep_factor"] * FLOOR_FACTOR}, "floor"
         )
 
-    results: dict[str, list[tuple[dict[str, Any], dict[str, np.ndarray] | None]]] = {}
-    specimens: dict[float, Prepared] = {}
+    # every distinct setting once (the base and the reference may appear in several ladders)
+    settings: dict[str, tuple[SimpleShearConfig, float]] = {"reference": (ref_cfg, 1.0)}
+    for knob, v, label, cfg in plan:
+        settings.setdefault(label, (cfg, v if knob == "particles" else 1.0))
+    if floor_cfg is not None:
+        settings["floor"] = (floor_cfg, 1.0)
+    n_runs = len(settings) * replicas
+    if n_runs > MAX_RUNS:
+        raise ConfigError(
+            f"study: {len(settings)} settings x {replicas} replicas = {n_runs:,} runs; at most {MAX_RUNS:,} are allowed"
+        )
+    results = _run_settings(settings, base, config_for, runs_dir, replicas, quiet, executor)
 
-    def get(label: str, cfg: SimpleShearConfig, multiple: float = 1.0):
+    def get(label: str, cfg: SimpleShearConfig, multiple: float = 1.0):  # noqa: ARG001
         """The realisations of one setting: [(meta, series or None)] * replicas."""
-        if label not in results:
-            if multiple not in specimens:
-                prep_cfg = (
-                    base if multiple == 1.0 else config_for({"particles": multiple}, f"specimen_{multiple:g}")
-                )
-                try:
-                    specimens[multiple] = prepare(prep_cfg, quiet)
-                except SimshearError as exc:
-                    results[label] = [(_failed_meta(cfg, exc), None)]
-                    return results[label]
-            results[label] = [
-                _run_one(
-                    cfg,
-                    runs_dir / (f"{label}.h5" if k == 0 else f"{label}_r{k}.h5"),
-                    quiet,
-                    specimens[multiple],
-                    k,
-                )
-                for k in range(replicas)
-            ]
         return results[label]
 
     ref_runs = get("reference", ref_cfg)

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import csv
 import math
+import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -295,3 +297,63 @@ def test_study_with_replicas(tmp_path):
 def test_replicas_below_one_exit_2(tmp_path):
     p = _study_cli(TINY, "--replicas", "0", "-o", str(tmp_path))
     assert p.returncode == 2 and "--replicas" in p.stderr and "Traceback" not in p.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# Executors, interruption and bounds (issue 12; issue 10 case 10)
+
+
+def test_study_with_two_workers_gives_the_same_runs(tiny_study, tmp_path):
+    from simshear.executors import Local
+
+    out, res = tiny_study
+    knobs = ["timestep_factor=0.4,0.8", "shear_rate=1,4", "mass_scaling=1,100"]
+    par = study.run_study(TINY, knobs, tmp_path, overrides=SHORT, quiet=True, executor=Local(2))
+    names = sorted(p.name for p in (out / "runs").glob("*.h5"))
+    assert sorted(p.name for p in (tmp_path / "runs").glob("*.h5")) == names
+    for n in names:  # the same specimen sheared the same way, wherever it ran
+        a, b = read_run(out / "runs" / n).series, read_run(tmp_path / "runs" / n).series
+        assert a.keys() == b.keys()
+        assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in a), n
+    assert [r.errors for r in par.rows] == [r.errors for r in res.rows]
+    assert [r.outputs for r in par.rows] == [r.outputs for r in res.rows]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_study_stops_on_a_signal_with_130_and_a_rerun_reuses_the_finished_runs(tmp_path, sig):
+    args = [TINY, "-k", "timestep_factor=0.4,0.8", "-k", "shear_rate=1,4", "-o", str(tmp_path), "-j", "1"]
+    args += [x for s in SHORT for x in ("--set", s)]
+    cmd = [sys.executable, "-m", "simshear", "study", *args]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = tmp_path / "runs"
+    t_end = time.monotonic() + 120
+    while not (runs.exists() and any(runs.glob("*.json"))):  # a run has finished
+        assert p.poll() is None and time.monotonic() < t_end, p.stderr.read() if p.poll() is not None else ""
+        time.sleep(0.05)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not (tmp_path / "study.csv").exists()  # it stopped: no study table from a partial ladder
+    finished = {m.stem: (runs / f"{m.stem}.h5").stat().st_mtime_ns for m in runs.glob("*.json")}
+    assert finished
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "study.csv").exists()
+    # the runs finished before the signal were reused, not run again
+    assert {n: (runs / f"{n}.h5").stat().st_mtime_ns for n in finished} == finished
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--replicas", "1000000000"], "--replicas 1000000000: must be an integer from 1 to 100"),
+        (["-k", "timestep_factor=" + ",".join(f"{0.04 * k:.2f}" for k in range(1, 23))], "at most 20"),
+        (["-j", "0"], "-j 0"),
+    ],
+)
+def test_study_sizes_are_bounded(tmp_path, args, needle):
+    p = _study_cli(TINY, *args, "-o", str(tmp_path / "s"))
+    assert p.returncode == 2, p.stderr
+    assert needle in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "s").exists()
