@@ -118,7 +118,9 @@ def run(
         typer.echo(f"warning: {w}", err=True)
 
 
-RunsArg = Annotated[list[Path], typer.Argument(help="one or more run files (.h5); several are overlaid")]
+RunsArg = Annotated[
+    list[Path], typer.Argument(help="one or more run files (.h5), overlaid; or one sweep directory")
+]
 OutOpt = Annotated[
     Path | None, typer.Option("--out", "-o", help="output directory [default: <run>_analysis]")
 ]
@@ -141,7 +143,14 @@ def _analyze(parts, runs, out, strains, bins, region, fmt) -> None:
     from simshear.analysis.report import analyze_runs, parse_options
 
     opts = parse_options(strains=strains, bins=bins, region=region, formats=fmt or ["png"])
-    result = analyze_runs(runs, out, parts=parts, **opts)
+    if any(p.is_dir() for p in runs):  # a sweep directory: its own analysis (issue 12)
+        from simshear.analysis.sweep import analyze_sweep
+
+        if len(runs) > 1:
+            raise ConfigError("a sweep directory is analysed alone: give one directory, or run files")
+        result = analyze_sweep(runs[0], out, parts=parts, **opts)
+    else:
+        result = analyze_runs(runs, out, parts=parts, **opts)
     for line in result.lines():
         typer.echo(line)
 

@@ -376,3 +376,62 @@ def test_dask_local_cluster_gives_the_same_sweep(tmp_path, reference):
     assert r.returncode == 0, r.stderr
     assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
     assert_same_runs(out, reference)
+
+
+# ---------------------------------------------------------------------------------------------
+# simshear analyze DIR
+
+
+def test_ensemble_stats_are_mean_and_standard_error_over_the_realisations():
+    from simshear.analysis.sweep import ensemble_stats
+
+    rows = [
+        {"k": "1", "seed": "1", "status": "complete", "q": "1.0"},
+        {"k": "1", "seed": "2", "status": "complete", "q": "2.0"},
+        {"k": "1", "seed": "3", "status": "complete", "q": "6.0"},
+        {"k": "1", "seed": "4", "status": "failed", "q": "100.0"},  # left out
+        {"k": "2", "seed": "1", "status": "complete", "q": "5.0"},
+    ]
+    a, b = ensemble_stats(rows, ["k"], ["q"])
+    assert (a["k"], a["n"], a["q"]) == ("1", 3, 3.0)
+    assert a["se_q"] == pytest.approx(np.std([1.0, 2.0, 6.0], ddof=1) / np.sqrt(3), rel=1e-12)
+    assert (b["n"], b["q"]) == (1, 5.0) and np.isnan(b["se_q"])
+
+
+def test_analyze_sweep_directory(reference, tmp_path):
+    out = tmp_path / "analysis"
+    r = subprocess.run(
+        [sys.executable, "-m", "simshear", "analyze", str(reference), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "n = 2, peak q/p" in r.stdout
+    runs = list(csv.DictReader((reference / "runs.csv").open()))
+    ens = list(csv.DictReader((out / "ensemble.csv").open()))
+    assert len(ens) == 4 and {e["n"] for e in ens} == {"2"}
+    for e in ens:
+        x = [
+            float(x["peak_stress_ratio"])
+            for x in runs
+            if (x["shear.friction"], x["shear.normal_stress"])
+            == (e["shear.friction"], e["shear.normal_stress"])
+        ]
+        assert float(e["peak_stress_ratio"]) == pytest.approx(np.mean(x), rel=1e-12)
+        assert float(e["se_peak_stress_ratio"]) == pytest.approx(np.std(x, ddof=1) / np.sqrt(2), rel=1e-12)
+    for key in ("shear_friction", "shear_normal_stress"):
+        assert (out / f"sweep_{key}.png").stat().st_size > 10_000
+    # the runs overlaid by the multi-run analysis, one folder per run
+    assert (out / "runs" / "fig04_stress_strain.png").exists()
+    assert len([p for p in (out / "runs").iterdir() if p.is_dir()]) == N_RUNS
+
+
+def test_analyze_of_a_directory_without_runs_csv_exits_4(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "simshear", "analyze", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 4 and "runs.csv" in r.stderr and "Traceback" not in r.stderr

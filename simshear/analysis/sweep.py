@@ -1,0 +1,229 @@
+"""Analysis of a sweep directory (`simshear analyze DIR`): each summary quantity against each swept
+key, with ensemble error bars over the realisations, and the runs overlaid.
+
+Works from `DIR/runs.csv` (written by `simshear sweep`, one row per run: the swept keys, `seed` with
+realisations, `status` and the scalars of each run's analysis summary) and from the complete run
+files it names. Writes into `OUT` (default `DIR/analysis`):
+
+- `ensemble.csv`: one row per setting (the swept keys but `seed`): the number of complete
+  realisations `n`, and for each quantity its mean over them and the standard error of that mean,
+  s / sqrt(n) (s the sample standard deviation, ddof 1; empty for n = 1);
+- `sweep_<key>.<fmt>`: for each swept key but `seed`, one panel per quantity of `QUANTITIES` against
+  the key's values, mean +- standard error, one line per combination of the other keys;
+- `runs/`: the complete runs analysed together by `simshear.analysis.report.analyze_runs` (per-run
+  series and summaries, and the overlaid Figs 4, 10, 12, 13).
+
+The mean and standard error treat the realisations (other seeds, i.e. other specimens) as independent
+samples of the same setting; a DEM shear test is chaotic, so single runs scatter by about 0.015 in peak
+q/p and only ensemble statements are findings.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simshear.errors import RunFileError
+
+__all__ = ["QUANTITIES", "SweepAnalysis", "analyze_sweep", "ensemble_stats", "swept_keys"]
+
+#: summary scalars drawn against each swept key: (runs.csv column, axis label)
+QUANTITIES = (
+    ("peak_stress_ratio", "peak q/p"),
+    ("shear_strain_at_peak", "gamma at peak q/p"),
+    ("final_stress_ratio", "final q/p"),
+    ("final_volumetric_strain", "final eps_v (compression +)"),
+    ("critical_stress_ratio", "critical q/p, M"),
+    ("max_dilatancy_rate", "max dilatancy rate"),
+    ("mae_eq16", "MAE of Eq 16 vs q/p"),
+    ("mae_eq21", "MAE of Eq 21 vs dilatancy"),
+    ("inertial_number.I", "inertial number I"),
+)
+#: runs.csv columns that are not swept keys
+_FIXED = ("index", "hash")
+_AFTER_KEYS = "status"
+REALISATION_KEY = "seed"
+
+
+def swept_keys(header: Sequence[str]) -> list[str]:
+    """The swept keys of a runs.csv header: the columns between `hash` and `status`."""
+    h = list(header)
+    if "hash" not in h or _AFTER_KEYS not in h:
+        raise RunFileError(
+            "runs.csv: not a sweep table (no hash or status column); write it with simshear sweep"
+        )
+    return h[h.index("hash") + 1 : h.index(_AFTER_KEYS)]
+
+
+def _num(text: str) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def ensemble_stats(
+    rows: list[dict[str, str]], keys: list[str], quantities: Sequence[str]
+) -> list[dict[str, Any]]:
+    """Mean and standard error of each quantity over the complete realisations of each setting.
+
+    `keys`: the swept keys but the realisation key; rows of other status are left out. One dict per
+    setting, in the order of first appearance: the keys' values (text as in runs.csv), `n`, and
+    `<q>` (mean) and `se_<q>` (standard error, NaN for n = 1) for each quantity q."""
+    groups: dict[tuple[str, ...], list[dict[str, str]]] = {}
+    for r in rows:
+        if r.get("status") == "complete":
+            groups.setdefault(tuple(r[k] for k in keys), []).append(r)
+    out = []
+    for values, members in groups.items():
+        d: dict[str, Any] = dict(zip(keys, values, strict=True))
+        d["n"] = len(members)
+        for q in quantities:
+            x = np.array([_num(m.get(q, "")) for m in members])
+            x = x[np.isfinite(x)]
+            d[q] = float(x.mean()) if x.size else math.nan
+            d[f"se_{q}"] = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
+        out.append(d)
+    return out
+
+
+@dataclass
+class SweepAnalysis:
+    """What `analyze_sweep` found and wrote."""
+
+    directory: Path
+    out: Path
+    keys: list[str]
+    stats: list[dict[str, Any]]
+    counts: dict[str, int]
+    files: list[Path] = field(default_factory=list)
+    runs: Any = None  # the AnalysisResult of the overlaid runs, if any
+
+    def lines(self) -> list[str]:
+        status = ", ".join(f"{n} {k}" for k, n in sorted(self.counts.items()))
+        out = [
+            f"sweep {self.directory}: {sum(self.counts.values())} runs ({status}); swept: {', '.join(self.keys) or '-'}"
+        ]
+        for d in self.stats:
+            where = ", ".join(f"{k}={d[k]}" for k in self.keys if k != REALISATION_KEY) or "all runs"
+            pk, se = d.get("peak_stress_ratio", math.nan), d.get("se_peak_stress_ratio", math.nan)
+            err = f" +- {se:.4f}" if math.isfinite(se) else ""
+            out.append(f"  {where}: n = {d['n']}, peak q/p = {pk:.4f}{err}")
+        out.append(f"wrote {len(self.files)} files to {self.out}")
+        return out
+
+
+def analyze_sweep(
+    directory: str | Path,
+    out: str | Path | None = None,
+    formats: Sequence[str] = ("png",),
+    overlay: bool = True,
+    parts: tuple[str, ...] | None = None,
+    **options: Any,
+) -> SweepAnalysis:
+    """Analyse the sweep in `directory` (its runs.csv and run files) and write into `out` (default
+    `directory/analysis`; layout in the module docstring). `overlay`: also analyse the complete runs
+    together with `simshear.analysis.report.analyze_runs` (with `parts` and `options`: strains, bins,
+    region) into `out/runs`. Raises RunFileError (exit 4) without a runs.csv."""
+    from simshear.sweep import read_runs_csv
+
+    directory = Path(directory)
+    rows = read_runs_csv(directory / "runs.csv")
+    if not rows:
+        raise RunFileError(f"{directory / 'runs.csv'}: has no runs")
+    keys = swept_keys(list(rows[0]))
+    setting_keys = [k for k in keys if k != REALISATION_KEY]
+    quantities = [q for q, _ in QUANTITIES if q in rows[0]]
+    out = Path(out) if out is not None else directory / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    stats = ensemble_stats(rows, setting_keys, quantities)
+    files = [_write_stats(stats, setting_keys, quantities, out / "ensemble.csv")]
+    for key in setting_keys:
+        files.append(_plot_against(stats, key, setting_keys, quantities, out, formats))
+    res = SweepAnalysis(directory, out, keys, stats, counts, files)
+    complete = [directory / f"{r['hash']}.h5" for r in rows if r["status"] == "complete"]
+    if overlay and complete:
+        from simshear.analysis.report import PARTS, analyze_runs
+
+        res.runs = analyze_runs(complete, out / "runs", parts=parts or PARTS, formats=formats, **options)
+        res.files.extend(res.runs.files)
+    (out / "sweep.json").write_text(
+        json.dumps({"keys": keys, "counts": counts, "ensembles": stats}, indent=1, default=_json_nan)
+    )
+    res.files.append(out / "sweep.json")
+    return res
+
+
+def _json_nan(x: Any) -> Any:
+    return None if isinstance(x, float) and not math.isfinite(x) else float(x)
+
+
+def _write_stats(stats, keys, quantities, path: Path) -> Path:
+    head = [*keys, "n", *itertools.chain.from_iterable((q, f"se_{q}") for q in quantities)]
+    with path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=head, lineterminator="\n")
+        w.writeheader()
+        for d in stats:
+            w.writerow(
+                {k: ("" if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+            )
+    return path
+
+
+def _plot_against(stats, key: str, keys: list[str], quantities: list[str], out: Path, formats) -> Path:
+    """One panel per quantity against `key`: mean +- standard error, a line per setting of the others."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = dict(QUANTITIES)
+    others = [k for k in keys if k != key]
+    xs_text = list(dict.fromkeys(d[key] for d in stats))
+    numeric = all(math.isfinite(_num(x)) for x in xs_text)
+    # categorical values (e.g. lists) are placed at 0, 1, 2, ... in the order of the sweep
+    pos = {x: (_num(x) if numeric else i) for i, x in enumerate(xs_text)}
+    ncol = min(3, len(quantities))
+    nrow = math.ceil(len(quantities) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.3 * ncol, 2.6 * nrow), squeeze=False)
+    lines: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+    for d in stats:
+        lines.setdefault(tuple(d[k] for k in others), []).append(d)
+    for ax, q in zip(axes.flat, quantities, strict=False):
+        for other, members in lines.items():
+            members = sorted(members, key=lambda d: pos[d[key]])
+            x = [pos[d[key]] for d in members]
+            y = [d[q] for d in members]
+            e = [d[f"se_{q}"] if math.isfinite(d[f"se_{q}"]) else 0.0 for d in members]
+            label = ", ".join(f"{k}={v}" for k, v in zip(others, other, strict=True)) or None
+            ax.errorbar(x, y, yerr=e, fmt="o-", ms=3, capsize=2, lw=1, label=label)
+        ax.set_xlabel(key)
+        ax.set_ylabel(labels.get(q, q))
+        if not numeric:
+            ax.set_xticks(range(len(xs_text)), xs_text, fontsize=6)
+    for ax in list(axes.flat)[len(quantities) :]:
+        ax.set_visible(False)
+    if others:
+        axes.flat[0].legend(fontsize=6)
+    n = sorted({d["n"] for d in stats})
+    fig.suptitle(
+        f"against {key}: mean +- standard error over {'/'.join(map(str, n))} realisations", fontsize=9
+    )
+    fig.tight_layout()
+    stem = "sweep_" + key.replace(".", "_")
+    path = out / f"{stem}.{formats[0]}"
+    for fmt in formats:
+        fig.savefig(out / f"{stem}.{fmt}", dpi=100)
+    plt.close(fig)
+    return path
