@@ -408,12 +408,12 @@ class Progress:
                 isinstance(detail, dict) and detail.get("status") != "complete"
             )
             self.failed += bool(bad)
+            what = detail.get("status") if isinstance(detail, dict) else kind
+            msg = detail.get("message", "") if isinstance(detail, dict) else str(detail or "")
+            text = f"{self.what}: {key}: {what}{': ' + msg if msg and bad else ''} ({self.done}/{self.total})"
             if self.lines:
-                what = detail.get("status") if isinstance(detail, dict) else kind
-                msg = detail.get("message", "") if isinstance(detail, dict) else str(detail or "")
-                print(
-                    f"{self.what}: {key}: {what}{': ' + msg if msg and bad else ''} ({self.done}/{self.total})",
-                    file=sys.stderr,
-                )
+                print(text, file=sys.stderr)
+            elif bad and self.bar is not None:  # failures stay on the screen above the bar
+                self.bar.console.print(text, markup=False, highlight=False)
         if self.bar is not None:
             self.bar.update(self.task, completed=self.done, running=len(self.running), failed=self.failed)

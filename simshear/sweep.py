@@ -550,8 +550,13 @@ class SweepResult:
         counts: dict[str, int] = {}
         for s in self.states:
             counts[s.status] = counts.get(s.status, 0) + 1
+        what = (
+            f"{self.plan.notes[0]}: {self.plan.runs[0].path.name}"
+            if self.plan.notes
+            else f"{len(self.plan.runs)} runs"
+        )
         out = [
-            f"sweep {self.plan.out_dir}: {len(self.plan.runs)} runs ("
+            f"sweep {self.plan.out_dir}: {what} ("
             + ", ".join(f"{n} {k}" for k, n in sorted(counts.items()))
             + f"); ran {len(self.ran)} now"
         ]
@@ -625,9 +630,9 @@ def run_index(plan: SweepPlan, index: int, retry_failed: bool = False) -> SweepR
     plan.write_configs()
     if state.status == "failed" and retry_failed:
         clear_for_fresh_start(run.path)
-    value = run_one(cfgmod.dump(run.config), run.path)
-    one = SweepPlan(plan.base, plan.out_dir, plan.keys, [run], plan.notes)
-    return SweepResult(one, [run_state(run.path, run.hash)], {run.hash: value}, None)
+    value = run_one(cfgmod.dump(run.config), run.path) if state.status != "complete" else None
+    one = SweepPlan(plan.base, plan.out_dir, plan.keys, [run], [f"run {index} of {n}"])
+    return SweepResult(one, [run_state(run.path, run.hash)], {run.hash: value} if value else {}, None)
 
 
 def collect(plan: SweepPlan) -> SweepResult:
