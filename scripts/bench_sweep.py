@@ -51,6 +51,9 @@ def main() -> int:
     ap.add_argument("--study", action="store_true", help="also time a small study with -j 1 and -j 2")
     ap.add_argument("--json", action="store_true")
     ap.add_argument(
+        "--keep", type=Path, help="keep the first -j 2 sweep's directory here (an ensemble to analyse)"
+    )
+    ap.add_argument(
         "--executors", default=",".join(EXECUTORS), help="comma-separated subset of: " + ", ".join(EXECUTORS)
     )
     args = ap.parse_args()
@@ -85,7 +88,10 @@ def main() -> int:
                 results.append(rec)
                 if args.json:
                     print(json.dumps(rec), flush=True)
-                shutil.rmtree(out)
+                if args.keep is not None and name == "-j 2" and not args.keep.exists():
+                    shutil.move(out, args.keep)
+                else:
+                    shutil.rmtree(out)
             if args.study:
                 for j in ("1", "2"):
                     out = work / f"study_r{rnd}_j{j}"

@@ -491,7 +491,7 @@ def _run_settings(settings, base, config_for, runs_dir: Path, replicas: int, qui
             continue
         for k in range(replicas):
             path = runs_dir / (f"{label}.h5" if k == 0 else f"{label}_r{k}.h5")
-            tasks.append((f"{label}#{k}", (cfgmod.dump(cfg), str(path), prep, k)))
+            tasks.append((f"{label}#{k}", (cfgmod.dump(cfg), str(path.resolve()), prep, k)))
     with Progress(len(tasks), "study", enabled=not quiet) as progress:
         done = execute(_run_task, tasks, executor or Local(1), progress)
     for key, (cfg_yaml, path, _, _k) in tasks:

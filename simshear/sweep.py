@@ -602,7 +602,8 @@ def run_sweep(
 
     executor = executor or Local(1)
     _, work = prepare_todo(plan, retry_failed)
-    tasks = [(t.run.hash, (cfgmod.dump(t.run.config), str(t.run.path))) for t in work]
+    # absolute paths: a Dask worker on another node starts in another directory
+    tasks = [(t.run.hash, (cfgmod.dump(t.run.config), str(t.run.path.resolve()))) for t in work]
     ran: dict[str, Any] = {}
     try:
         with Progress(len(tasks), "sweep", enabled=not quiet) as progress:
