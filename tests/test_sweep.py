@@ -283,6 +283,13 @@ def test_sigint_stops_the_sweep_with_130_and_a_rerun_finishes_it(tmp_path, refer
     assert "interrupted by SIGINT" in err and "Traceback" not in err
     st = states(out)
     assert "complete" in st.values() and set(st.values()) <= {"complete", "interrupted"}
+    # what is left to do, as shell lines: the interrupted runs resume from their checkpoints
+    lines = sweep_cli(out, "--print-commands").stdout.splitlines()
+    assert len(lines) == N_RUNS - list(st.values()).count("complete")
+    resumable = [h for h, v in st.items() if v == "interrupted" and sw.run_state(out / f"{h}.h5").resumable]
+    assert sorted(x.split()[3] for x in lines if "--resume" in x) == sorted(
+        str(out / f"{h}.h5") for h in resumable
+    )
     _finish_and_compare(out, reference)
 
 
@@ -435,3 +442,32 @@ def test_analyze_of_a_directory_without_runs_csv_exits_4(tmp_path):
         timeout=60,
     )
     assert r.returncode == 4 and "runs.csv" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_file_that_holds_another_config_is_never_overwritten(tmp_path, reference):
+    out = tmp_path / "foreign"
+    out.mkdir()
+    plan = sw.plan_sweep(TINY, ["shear.friction=0.3,0.5"], out, overrides=[a for a in SHORT if a != "--set"])
+    a, b = plan.runs
+    src = next(reference.glob("*.h5"))
+    (out / a.path.name).write_bytes(src.read_bytes())  # a run of another config under a's name
+    before = (out / a.path.name).read_bytes()
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "simshear",
+            "sweep",
+            TINY,
+            "-g",
+            "shear.friction=0.3,0.5",
+            *SHORT,
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 4 and "holds another config" in r.stderr and "Traceback" not in r.stderr
+    assert (out / a.path.name).read_bytes() == before and not b.path.exists()
