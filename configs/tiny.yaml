@@ -9,6 +9,10 @@ specimen:
   counts: [30, 20, 10]
   void_ratio: 0.27        # a small frame is looser near its walls than the paper's
   void_ratio_tolerance: 0.01
+  # radius expansion: 60 disks are too few for the friction bracketing of the one-dimensional
+  # preparations to converge fast (their e(mu) scatters by about the tolerance: 8 trials measured);
+  # tests of the oedometric preparation set it themselves
+  preparation: radius_expansion
 walls:
   length: 0.09
 measurement:

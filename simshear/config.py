@@ -116,6 +116,28 @@ class Specimen(Strict):
     max_preparation_trials: int = Field(
         8, ge=1, le=50, description="trials of the preparation (friction) iteration that meets the void ratio"
     )
+    preparation: Literal["oedometric", "deposition", "radius_expansion"] = Field(
+        "oedometric",
+        description="how the specimen is made before consolidation: 'oedometric': frictionless growth to a "
+        "loose gas in a tall frame, then one-dimensional compression by the top-wall servo at a compaction "
+        "friction (side and bottom walls fixed); 'deposition': the same gas first settles under gravity onto "
+        "the bottom wall at the compaction friction, then the servo compresses it; 'radius_expansion': disks "
+        "grown to full size inside the frame of the target height at a preparation friction. The friction is "
+        "found by bracketing so that the void ratio after consolidation meets the target",
+    )
+    gas_area_fraction: float = Field(
+        0.6,
+        ge=0.2,
+        le=0.75,
+        description="area fraction of the gas the 'oedometric' and 'deposition' preparations start from "
+        "(sets the height of the tall frame; frictionless disks jam near 0.84) [-]",
+    )
+    compaction_velocity: Positive = Field(
+        0.2,
+        le=1.0,
+        description="speed limit of the top wall while it compresses the gas one-dimensionally (the servo "
+        "slows it as the stress nears the target) [m/s]",
+    )
 
     @model_validator(mode="after")
     def _lengths_match(self) -> Specimen:
@@ -139,6 +161,11 @@ class Specimen(Strict):
     def height(self) -> float:
         """Specimen height that the target void ratio implies in the frame [m]."""
         return self.solid_area * (1.0 + self.void_ratio) / self.width
+
+    @property
+    def gas_height(self) -> float:
+        """Height of the tall frame the gas of the one-dimensional preparations fills [m]."""
+        return self.solid_area / (self.gas_area_fraction * self.width)
 
 
 class Walls(Strict):
@@ -233,6 +260,12 @@ class SimpleShearConfig(Strict):
             raise ValueError(
                 f"specimen.void_ratio={sp.void_ratio} with these disks needs a height of {h:.4g} m, which does "
                 f"not fit the walls (walls.length={self.walls.length} m); lower the void ratio or lengthen the walls"
+            )
+        if sp.preparation != "radius_expansion" and sp.gas_height >= self.walls.length:
+            raise ValueError(
+                f"specimen.gas_area_fraction={sp.gas_area_fraction}: the gas of the '{sp.preparation}' "
+                f"preparation fills {sp.gas_height:.4g} m, more than the walls (walls.length={self.walls.length} m); "
+                "raise gas_area_fraction (at most 0.75) or lengthen the walls"
             )
         r = self.measurement.circle_radius
         limit = 0.5 * min(sp.width, h)

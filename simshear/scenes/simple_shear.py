@@ -7,19 +7,31 @@ walls are `walls.length` long; the bottom and top walls are centred on the speci
 Stages, each a loop of chunks of steps over the same engine (what happens inside one step is
 documented in `simshear.engine`):
 
-1. preparation and consolidation. Disks are placed at random (seeded) at a reduced size in the frame
-   of the target height h(e) = A_solid (1 + e) / width, then grown to full size at a preparation
-   friction mu_p with the walls fixed (radius expansion), then consolidated: friction switched to the
-   consolidation value, top wall under servo control at the consolidation stress, until the stress is
-   within `stress_tolerance` of the target and the mean unbalanced force ratio is below
-   `unbalanced_force_ratio`. The void ratio reached depends on mu_p (a higher mu_p jams the growing
-   packing earlier, looser), so the stage is repeated with mu_p found by bisection/secant until
-   |e - target| <= `void_ratio_tolerance`.
+1. preparation and consolidation, by one of three methods (`specimen.preparation`):
+   - `oedometric` (default): disks placed at random (seeded) at a reduced size in a tall frame and
+     grown frictionless to a loose gas (area fraction `gas_area_fraction`, no contact network), then
+     compressed one-dimensionally by the top-wall servo to the consolidation stress at a compaction
+     friction mu_p, the side and bottom walls fixed: the specimen and Oda's rods were loaded
+     uniaxially "with no lateral expansion", which gives a K0 state (sigma_xx < sigma_yy) and a fabric
+     leaning to the vertical;
+   - `deposition`: the same gas first settles under gravity onto the bottom wall at mu_p, then the
+     servo compresses it (gravity off);
+   - `radius_expansion`: disks placed small in the frame of the target height
+     h(e) = A_solid (1 + e) / width and grown to full size at mu_p with the walls fixed (they jam by
+     themselves: a nearly isotropic start).
+   Then the friction is set to the consolidation value and the top wall servo-controlled at the
+   consolidation stress until the stress is within `stress_tolerance` of the target and the mean
+   unbalanced force ratio is below `unbalanced_force_ratio` (three checks in a row). The void ratio
+   reached grows with mu_p (friction jams the packing earlier, looser), so the stage is repeated with
+   mu_p found by bracketing and secant until |e - target| <= `void_ratio_tolerance`.
 2. shear. Friction switched to the shearing value; side walls rotate at -side_wall_rate (clockwise:
    their tops move in +x); the top wall keeps the normal stress by servo control and moves in +x
    either at `top_velocity` ("configured") or at side_wall_rate x current height ("follow_side_walls",
-   the default, which keeps its ends on the rotating side walls once the specimen dilates: with a fixed
-   velocity they drift apart by (h - h0) x side_wall_rate per second).
+   the default, which keeps its ends on the rotating side walls at every height). With a fixed velocity
+   the top of a side wall at height h moves at side_wall_rate x h while the top wall moves at
+   top_velocity, so they drift apart at top_velocity - side_wall_rate x h from the start: the paper's
+   8e-3 m/s is 0.05 rad/s x 0.16 m, the width, so with h0 = 0.155 m (e = 0.22) the top wall runs 3%
+   ahead of the side walls before any dilation, (w - h) x side_wall_rate per second).
 
 Shear strain gamma = (x_top - x_top0) / h, the top wall's displacement over the current height;
 volumetric strain eps_v = (h0 - h) / h0, compression positive (soil mechanics).
@@ -51,6 +63,7 @@ from simshear.state import Particles, Walls
 
 BOTTOM, LEFT, RIGHT, TOP = 0, 1, 2, 3
 INITIAL_SCALE = 0.6  # radii at placement, as a fraction of their final size (area fraction ~0.3)
+GRAVITY = 9.81  # m/s^2, of the 'deposition' preparation only
 
 
 # ---------------------------------------------------------------------------------------------
@@ -132,6 +145,16 @@ class SceneState:
 
 # ---------------------------------------------------------------------------------------------
 # Engine helpers
+
+
+def move_wall(eng: Engine, k: int, shift) -> None:
+    """Translate wall k (with its pivot) by shift (2,) [m]; neighbour lists are rebuilt before the next step."""
+    d = np.asarray(shift, dtype=np.float64)
+    w = eng.walls
+    w.p0[k] += d
+    w.p1[k] += d
+    w.pivot[k] += d
+    eng.ist[I_REBUILD] = 1
 
 
 def set_radii(eng: Engine, radius: np.ndarray) -> None:
@@ -293,6 +316,7 @@ class SimpleShear:
             "bookkeeping_s": 0.0,
         }
         self._last_flush = wallclock.perf_counter()
+        self._gas_state: dict[str, np.ndarray] | None = None  # the one-dimensional preparations' gas
 
     # -- engine construction ---------------------------------------------------------------------
     def _engine(self, particles: Particles, walls: Walls, friction: float) -> Engine:
@@ -304,37 +328,52 @@ class SimpleShear:
         L = self.cfg.walls.length
         return (-L, -0.5 * L, w + L, 1.5 * L)
 
-    def _fresh_specimen(self) -> tuple[Particles, Walls]:
-        """Full-size disks (positions placed at INITIAL_SCALE of their radii) and the device's walls."""
+    def _fresh_specimen(self, h: float) -> tuple[Particles, Walls]:
+        """Full-size disks (positions placed at INITIAL_SCALE of their radii) in a frame of height h [m]."""
         sp = self.cfg.specimen
         rng = np.random.default_rng(self.cfg.seed)
         radius = mix_radii(sp.radii, sp.counts, rng)
-        h = sp.height
         small = radius * INITIAL_SCALE
         pos = place_disks(small, (0.0, 0.0, sp.width, h), rng)
         particles = Particles.from_disks(pos, radius, self.cfg.material.density)
         return particles, device_walls(sp.width, self.cfg.walls.length, h)
 
-    # -- stage 1 -------------------------------------------------------------------------------
-    def _consolidate_once(self, mu_prep: float) -> Engine:
-        cfg = self.cfg
-        particles, walls = self._fresh_specimen()
+    def _grown(self, h: float, friction: float) -> Engine:
+        """Disks placed small in a frame of height h [m] and grown to full size at `friction`, walls fixed
+        (40 increments, each followed by relaxation)."""
+        particles, walls = self._fresh_specimen(h)
         # compile (or load from cache) before the first engine, so that compiling is not counted as running
-        self.timing["compile_s"] += warmup(cfg.numerics.threads)
-        eng = self._engine(particles, walls, friction=mu_prep)
+        self.timing["compile_s"] += warmup(self.cfg.numerics.threads)
+        eng = self._engine(particles, walls, friction=friction)
         full = eng.particles.radius.copy()  # internal (reordered) particle order
         set_radii(eng, full * INITIAL_SCALE)  # placed small (masses and timestep are of the full disks)
-        # radius expansion: 40 increments, each followed by relaxation, walls fixed
         n_inc = 40
         relax = max(20, int(0.002 / eng.dt))
         for s in np.linspace(INITIAL_SCALE, 1.0, n_inc + 1)[1:]:
             set_radii(eng, full * s)
             self._advance(eng, relax)
         self._advance(eng, 5 * relax)
-        # consolidation: friction to the consolidation value, top wall on the servo
-        eng.mu_pp = cfg.consolidation.friction
+        return eng
+
+    def _gas(self) -> Engine:
+        """A fresh copy of the loose gas the one-dimensional preparations start from: frictionless growth
+        in the tall frame (area fraction `specimen.gas_area_fraction`, well below jamming, so no contact
+        network spans it). Made once per run and copied for every trial of the friction bracketing, so
+        that the trials differ only in the compaction friction."""
+        if self._gas_state is None:
+            self._gas_state = self._grown(self.cfg.specimen.gas_height, 0.0).checkpoint()
+        return Engine.from_checkpoint(self._gas_state)
+
+    def _settle(self, eng: Engine, friction: float, label: str, vmax: float | None = None) -> Engine:
+        """Top wall on the servo at the consolidation stress (speed limit `vmax` [m/s], default
+        `servo.max_velocity`), interparticle friction `friction`, until the stress is within
+        `stress_tolerance` and the unbalanced force ratio below its bound for three checks in a row
+        (every 2 ms of simulated time)."""
+        cfg = self.cfg
+        eng.mu_pp = friction
         target = cfg.consolidation.normal_stress * cfg.specimen.width
-        eng.walls.set_servo(TOP, (0.0, 1.0), target, gain=cfg.servo.gain, vmax=cfg.servo.max_velocity)
+        vmax = cfg.servo.max_velocity if vmax is None else vmax
+        eng.walls.set_servo(TOP, (0.0, 1.0), target, gain=cfg.servo.gain, vmax=vmax)
         chunk = max(50, int(0.002 / eng.dt))
         t_end = eng.time + cfg.consolidation.max_time
         settled = 0
@@ -343,24 +382,16 @@ class SimpleShear:
             sigma = eng.walls.force[TOP, 1] / cfg.specimen.width
             err = abs(sigma - cfg.consolidation.normal_stress) / cfg.consolidation.normal_stress
             ubf = unbalanced_ratio(eng, contact_dict(eng))
-            self.progress(
-                {"stage": f"consolidation (trial {self.st.trial + 1})", "stress": sigma, "ubf": ubf}
-            )
-            settled = (
-                settled + 1
-                if (
-                    err < cfg.consolidation.stress_tolerance
-                    and ubf < cfg.consolidation.unbalanced_force_ratio
-                )
-                else 0
-            )
+            self.progress({"stage": f"{label} (trial {self.st.trial + 1})", "stress": sigma, "ubf": ubf})
+            ok = err < cfg.consolidation.stress_tolerance and ubf < cfg.consolidation.unbalanced_force_ratio
+            settled = settled + 1 if ok else 0
             if settled >= 3:
                 return eng
             if eng.time > t_end:
                 raise ConfigError(
-                    f"consolidation did not settle within consolidation.max_time={cfg.consolidation.max_time} s "
-                    f"(stress error {err:.3%}, unbalanced force ratio {ubf:.2e}); raise max_time or loosen "
-                    "consolidation.stress_tolerance / unbalanced_force_ratio"
+                    f"{label} did not settle within consolidation.max_time={cfg.consolidation.max_time} s "
+                    f"(friction {friction:.3g}, stress error {err:.3%}, unbalanced force ratio {ubf:.2e}); "
+                    "raise max_time or loosen consolidation.stress_tolerance / unbalanced_force_ratio"
                     + (
                         "; with material.local_damping = 0 nothing damps the motion: set it (0.7 in the paper)"
                         if cfg.material.local_damping == 0 and cfg.material.normal_damping_ratio == 0
@@ -368,8 +399,59 @@ class SimpleShear:
                     )
                 )
 
+    def _deposit(self, eng: Engine, friction: float) -> Engine:
+        """Let the gas settle under gravity (9.81 m/s^2, -y) onto the bottom wall at `friction` until the
+        unbalanced force ratio stays below 10 x its consolidation bound (a deposit at rest, for a few
+        kPa of self-weight), then switch gravity off and bring the top wall down to the top of the
+        deposit (it would otherwise travel the empty height at the servo's speed limit)."""
+        cfg = self.cfg
+        eng.mu_pp = friction
+        eng.gravity[:] = (0.0, -GRAVITY)
+        chunk = max(50, int(0.002 / eng.dt))
+        t_end = eng.time + cfg.consolidation.max_time
+        # free fall over the gas height takes sqrt(2 h / g); no check can pass before the disks land
+        self._advance(eng, int(math.sqrt(2.0 * cfg.specimen.gas_height / GRAVITY) / eng.dt))
+        settled = 0
+        while settled < 3:
+            self._advance(eng, chunk)
+            ubf = unbalanced_ratio(eng, contact_dict(eng))
+            self.progress({"stage": f"deposition (trial {self.st.trial + 1})", "ubf": ubf})
+            settled = settled + 1 if ubf < 10.0 * cfg.consolidation.unbalanced_force_ratio else 0
+            if eng.time > t_end:
+                raise ConfigError(
+                    f"deposition did not come to rest within consolidation.max_time={cfg.consolidation.max_time} s "
+                    f"(friction {friction:.3g}, unbalanced force ratio {ubf:.2e}); raise max_time"
+                )
+        eng.gravity[:] = 0.0
+        p = eng.particles
+        top = float(np.max(p.pos[:, 1] + p.radius))
+        move_wall(eng, TOP, (0.0, top - height(eng.walls)))
+        return eng
+
+    def _consolidate_once(self, mu: float) -> Engine:
+        """One trial of stage 1 at preparation (compaction) friction mu: make the specimen as
+        `specimen.preparation` says, then consolidate it at `consolidation.friction`."""
+        cfg = self.cfg
+        method = cfg.specimen.preparation
+        if method == "radius_expansion":
+            eng = self._grown(cfg.specimen.height, mu)
+        else:
+            eng = self._gas()
+            if method == "deposition":
+                self._deposit(eng, mu)
+            # one-dimensional compression: 0.02, 0.05 and 0.2 m/s gave the same K0, fabric and void ratio
+            # within the seed-to-seed scatter (README), so the default is the fastest of them
+            self._settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
+        return self._settle(eng, cfg.consolidation.friction, "consolidation")
+
     def prepare(self) -> Engine:
-        """Stage 1: find the preparation friction that meets the void ratio; return the consolidated engine."""
+        """Stage 1: find the preparation friction that meets the void ratio; return the consolidated engine.
+
+        The void ratio after consolidation grows with the preparation friction (friction jams the packing
+        earlier, looser). Trials start frictionless (the densest); the friction is then doubled from 0.1
+        until the target is bracketed, and found inside the bracket by a secant step kept at least 15%
+        of the bracket away from its ends (a safeguarded regula falsi: the relation is monotone but noisy,
+        about 0.002 in e from one friction to the next, so the search stops once within the tolerance)."""
         if self._specimen is not None:
             eng, self.st = self._specimen
             return eng
@@ -395,22 +477,25 @@ class SimpleShear:
                 lo = (mu, e)
             else:
                 hi = (mu, e)
-            if lo is None:  # frictionless preparation is the densest this method makes
+            if lo is None:  # the frictionless preparation is the densest this method makes
+                other = "radius_expansion" if sp.preparation != "radius_expansion" else "oedometric"
                 raise ConfigError(
-                    f"specimen.void_ratio={target}: the densest specimen this preparation makes (frictionless "
-                    f"radius expansion) has e = {e:.4f} after consolidation; choose a void ratio of at least "
-                    f"{e - sp.void_ratio_tolerance:.4f} (smaller specimens are looser near the walls)"
+                    f"specimen.void_ratio={target}: the densest specimen the '{sp.preparation}' preparation "
+                    f"makes (frictionless) has e = {e:.4f} after consolidation; choose a void ratio of at "
+                    f"least {e - sp.void_ratio_tolerance:.4f}, or specimen.preparation={other} (the methods "
+                    "reach different densities; small specimens are looser near the walls)"
                 )
-            if hi is None:  # not bracketed yet: a higher preparation friction makes a looser packing
-                mu = 0.25 if mu == 0.0 else 2.0 * mu
-            else:  # secant inside the bracket, kept away from its ends
+            if hi is None:  # not bracketed yet: a higher friction makes a looser packing
+                mu = 0.1 if mu == 0.0 else 2.0 * mu
+            else:
                 f = (target - lo[1]) / (hi[1] - lo[1])
                 mu = lo[0] + min(0.85, max(0.15, f)) * (hi[0] - lo[0])
         got = ", ".join(f"mu_p={m:.3g}: e={e:.4f}" for m, e in tried)
         raise ConfigError(
             f"specimen.void_ratio={target} was not reached within {sp.void_ratio_tolerance} in "
-            f"{sp.max_preparation_trials} trials ({got}); this mix and stress may not reach it: "
-            "change the void ratio, raise specimen.max_preparation_trials or specimen.void_ratio_tolerance"
+            f"{sp.max_preparation_trials} trials of the '{sp.preparation}' preparation ({got}); this mix and "
+            "stress may not reach it: change the void ratio, raise specimen.max_preparation_trials or "
+            "specimen.void_ratio_tolerance"
         )
 
     # -- stage 2 -------------------------------------------------------------------------------

@@ -1,0 +1,210 @@
+"""Specimen preparation: the friction bracketing, the one-dimensional (oedometric) specimen's K0 state
+and fabric, radius expansion, and the top wall's motion against the side walls.
+
+The bracketing is tested on made-up relations e(mu) with a known root (no DEM), the specimens on the
+paper's 467-disk mix (preparation only, no shear: about a second each).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from simshear import config as cfgmod
+from simshear.errors import ConfigError
+from simshear.io.hdf5 import read_run
+from simshear.scenes import simple_shear as ss
+from simshear.scenes.simple_shear import LEFT, RIGHT, TOP, SimpleShear, contact_dict, height
+
+DENSE = "configs/oda_dense.yaml"
+TINY = "configs/tiny.yaml"
+
+
+# ---------------------------------------------------------------------------------------------
+# bracketing on made-up relations
+
+
+class _FakeEngine:
+    step = 0
+
+    def __init__(self, e: float):
+        self.e = e
+
+
+def _bracket(monkeypatch, relation, overrides=()):
+    """prepare() with every trial replaced by e = relation(mu); returns (engine, tried frictions)."""
+    tried: list[float] = []
+
+    def once(self, mu):
+        tried.append(mu)
+        return _FakeEngine(relation(mu))
+
+    monkeypatch.setattr(SimpleShear, "_consolidate_once", once)
+    monkeypatch.setattr(ss, "void_ratio", lambda eng, width: eng.e)
+    cfg = cfgmod.load(DENSE, list(overrides))
+    return SimpleShear(cfg, "unused.h5").prepare(), tried
+
+
+def test_bracketing_meets_the_target_on_a_linear_relation(monkeypatch):
+    # the measured dense relation near mu = 0: e = 0.205 + 0.3 mu (README: Specimen)
+    eng, tried = _bracket(monkeypatch, lambda mu: 0.205 + 0.3 * mu)
+    assert abs(eng.e - 0.22) <= 0.005
+    assert tried[0] == 0.0  # the densest first: it decides whether the target is reachable at all
+    assert len(tried) <= 3  # 0 (below), 0.1 (above), then the secant lands on the root of a line
+
+
+def test_bracketing_survives_a_noisy_relation(monkeypatch):
+    # chaotic scatter of +-0.004 in e from one friction to the next (as measured), close to the tolerance
+    eng, tried = _bracket(monkeypatch, lambda mu: 0.205 + 0.3 * mu + 0.004 * math.sin(977.0 * mu))
+    assert abs(eng.e - 0.22) <= 0.005
+    brackets = sorted(tried)
+    assert brackets[0] == 0.0 and brackets[-1] <= 0.2  # never left the bracket [0, 0.1] by far
+
+
+def test_bracketing_doubles_until_a_loose_target_is_bracketed(monkeypatch):
+    # loose target 0.268 on a saturating relation: 0 -> 0.1 -> 0.2 -> 0.4 brackets, then secant steps
+    eng, tried = _bracket(
+        monkeypatch, lambda mu: 0.205 + 0.08 * (1 - math.exp(-mu / 0.2)), ["specimen.void_ratio=0.268"]
+    )
+    assert abs(eng.e - 0.268) <= 0.005
+    assert tried[:4] == [0.0, 0.1, 0.2, 0.4]
+
+
+def test_a_target_denser_than_the_frictionless_preparation_is_refused(monkeypatch):
+    with pytest.raises(ConfigError) as exc:
+        _bracket(monkeypatch, lambda mu: 0.205 + 0.3 * mu, ["specimen.void_ratio=0.19"])
+    msg = str(exc.value)
+    assert "specimen.void_ratio=0.19" in msg and "e = 0.2050" in msg and "0.2000" in msg
+    assert "specimen.preparation=radius_expansion" in msg  # the other method reaches other densities
+
+
+def test_an_unreachable_loose_target_names_every_trial(monkeypatch):
+    with pytest.raises(ConfigError) as exc:
+        _bracket(
+            monkeypatch,
+            lambda mu: 0.205 + 0.01 * mu,
+            ["specimen.void_ratio=0.3", "specimen.max_preparation_trials=4"],
+        )
+    msg = str(exc.value)
+    assert "not reached" in msg and msg.count("mu_p=") == 4 and "max_preparation_trials" in msg
+
+
+# ---------------------------------------------------------------------------------------------
+# the one-dimensional specimen
+
+
+def _specimen(overrides, mu):
+    """The consolidated engine of one preparation trial at friction mu (no bracketing, no shear)."""
+    cfg = cfgmod.load(DENSE, overrides)
+    sim = SimpleShear(cfg, "unused.h5")
+    return cfg, sim._consolidate_once(mu)
+
+
+def _k0_and_fabric(cfg, eng):
+    """K0 = sigma_xx / sigma_yy from the walls, and the fabric tensor of all particle-particle contacts."""
+    w = eng.walls
+    sxx = 0.5 * (abs(w.force[LEFT, 0]) + abs(w.force[RIGHT, 0])) / height(w)
+    syy = w.force[TOP, 1] / cfg.specimen.width
+    c = contact_dict(eng)
+    n = c["normal"][c["j"] >= 0]
+    return sxx / syy, n.T @ n / len(n)
+
+
+@pytest.fixture(scope="module")
+def oedometric_specimens():
+    # compaction friction 0.3 (the loose test's ~0.2-0.3): the most anisotropic of the measured range
+    return [_specimen([f"seed={s}"], 0.3) for s in (1, 2, 3, 4)]
+
+
+def test_oedometric_specimen_is_in_a_k0_state(oedometric_specimens):
+    # measured K0 from the walls 0.60-0.80 over seeds 1-4 (README); a jammed isotropic start gives ~1
+    for cfg, eng in oedometric_specimens:
+        k0, _ = _k0_and_fabric(cfg, eng)
+        assert k0 < 0.9, k0
+        assert eng.walls.force[TOP, 1] / cfg.specimen.width == pytest.approx(130e3, rel=0.01)
+
+
+def test_oedometric_fabric_points_within_15_degrees_of_vertical(oedometric_specimens):
+    # A realisation's fabric direction scatters by +-15-20 deg around the vertical (a is only ~0.1), so
+    # the statement is about the ensemble: the mean fabric tensor of four seeds. Angles from +y.
+    tensors = [_k0_and_fabric(cfg, eng)[1] for cfg, eng in oedometric_specimens]
+    F = np.mean(tensors, axis=0)
+    theta = 0.5 * math.degrees(math.atan2(2.0 * F[0, 1], F[1, 1] - F[0, 0]))
+    assert abs(theta) < 15.0, theta
+    assert F[1, 1] > F[0, 0]  # more vertical than horizontal contacts
+
+
+def test_oedometric_preparation_starts_from_a_gas(monkeypatch):
+    # the tall frame holds the disks at gas_area_fraction, below frictionless jamming (~0.84), so the
+    # growth leaves no contact network: far fewer contacts than particles
+    cfg = cfgmod.load(DENSE)
+    sim = SimpleShear(cfg, "unused.h5")
+    gas = sim._gas()
+    assert height(gas.walls) == pytest.approx(cfg.specimen.gas_height)
+    assert cfg.specimen.solid_area / (cfg.specimen.width * height(gas.walls)) == pytest.approx(0.6)
+    c = contact_dict(gas)
+    assert np.count_nonzero(c["j"] >= 0) < 0.5 * gas.particles.n
+    # every trial starts from the same gas: a copy, not the cached state itself
+    again = sim._gas()
+    assert again is not gas and np.array_equal(again.particles.pos, gas.particles.pos)
+
+
+def test_radius_expansion_still_meets_the_void_ratio():
+    cfg = cfgmod.load(TINY)
+    assert cfg.specimen.preparation == "radius_expansion"
+    sim = SimpleShear(cfg, "unused.h5")
+    eng = sim.prepare()
+    assert abs(ss.void_ratio(eng, cfg.specimen.width) - cfg.specimen.void_ratio) <= 0.01
+    assert height(eng.walls) < cfg.walls.length
+
+
+def test_gas_taller_than_the_walls_is_refused():
+    with pytest.raises(ConfigError, match="gas_area_fraction"):
+        cfgmod.load(DENSE, ["specimen.gas_area_fraction=0.4"])
+
+
+# ---------------------------------------------------------------------------------------------
+# the top wall against the side walls during shear
+
+
+def _short_shear(tmp_path, motion):
+    cfg = cfgmod.load(
+        TINY,
+        [
+            f"shear.top_motion={motion}",
+            "shear.top_velocity=3.0e-3",  # side_wall_rate x width, as the paper's 8e-3 = 0.05 x 0.16
+            "shear.target_shear_strain=0.01",
+            "output.frame_strains=[0.0]",
+        ],
+    )
+    out = tmp_path / f"{motion}.h5"
+    SimpleShear(cfg, out).run()
+    return cfg, read_run(out)
+
+
+@pytest.mark.parametrize("motion", ["configured", "follow_side_walls"])
+def test_top_wall_drift_against_the_side_walls(tmp_path, motion):
+    """configured: the top wall's ends run ahead of the side walls at (w - h) x rate from the start
+    (README); follow_side_walls: they stay on them."""
+    cfg, run = _short_shear(tmp_path, motion)
+    s = run.series
+    t = s["time"] - s["time"][0]
+    wp = s["wall_position"]  # (T, 4, 2, 2): wall, end, xy
+    top_dx = wp[:, TOP, 0, 0] - wp[0, TOP, 0, 0]
+    h = s["height"]
+    side_dx = h * np.tan(s["side_wall_angle"])  # the left wall's point at the top wall's height
+    rate = cfg.shear.side_wall_rate
+    assert s["side_wall_angle"][-1] == pytest.approx(rate * t[-1], rel=1e-6)
+    drift = top_dx - side_dx
+    if motion == "configured":
+        assert top_dx[-1] == pytest.approx(cfg.shear.top_velocity * t[-1], rel=1e-9)
+        expected = np.array([np.trapezoid(cfg.shear.top_velocity - rate * h[: k + 1], t[: k + 1]) for k in range(len(t))])
+        # (w - h) x rate: h is about 0.92 w in the tiny frame, so the ends drift by ~8% of the displacement
+        assert drift[-1] == pytest.approx(expected[-1], rel=0.02)
+        assert drift[-1] > 0.05 * top_dx[-1]
+    else:
+        # the top moves at rate x h; the side wall's point at height h also moves with dh/dt tan(angle),
+        # second order in the strain: below 1% of the displacement at gamma 0.01
+        assert abs(drift[-1]) < 0.01 * top_dx[-1]
