@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from simshear import config as cfgmod
+from simshear.analysis.tensors import major_direction
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import read_run
 from simshear.scenes import simple_shear as ss
@@ -119,10 +120,10 @@ def oedometric_specimens():
 
 
 def test_oedometric_specimen_is_in_a_k0_state(oedometric_specimens):
-    # measured K0 from the walls 0.60-0.80 over seeds 1-4 (README); a jammed isotropic start gives ~1
+    # measured K0 from the walls 0.54-0.63 over seeds 1-4 at mu 0.3 (README); a jammed isotropic start gives ~1
     for cfg, eng in oedometric_specimens:
         k0, _ = _k0_and_fabric(cfg, eng)
-        assert k0 < 0.9, k0
+        assert k0 < 0.8, k0
         assert eng.walls.force[TOP, 1] / cfg.specimen.width == pytest.approx(130e3, rel=0.01)
 
 
@@ -131,7 +132,7 @@ def test_oedometric_fabric_points_within_15_degrees_of_vertical(oedometric_speci
     # the statement is about the ensemble: the mean fabric tensor of four seeds. Angles from +y.
     tensors = [_k0_and_fabric(cfg, eng)[1] for cfg, eng in oedometric_specimens]
     F = np.mean(tensors, axis=0)
-    theta = 0.5 * math.degrees(math.atan2(2.0 * F[0, 1], F[1, 1] - F[0, 0]))
+    theta = math.degrees(major_direction(F))  # measured: +11 deg (seeds: +4 to +23)
     assert abs(theta) < 15.0, theta
     assert F[1, 1] > F[0, 0]  # more vertical than horizontal contacts
 

@@ -449,9 +449,8 @@ class SimpleShear:
 
         The void ratio after consolidation grows with the preparation friction (friction jams the packing
         earlier, looser). Trials start frictionless (the densest); the friction is then doubled from 0.1
-        until the target is bracketed, and found inside the bracket by a secant step kept at least 15%
-        of the bracket away from its ends (a safeguarded regula falsi: the relation is monotone but noisy,
-        about 0.002 in e from one friction to the next, so the search stops once within the tolerance)."""
+        until the target is bracketed, then chosen inside the bracket by `_next_friction`. The search
+        stops at the first trial within the tolerance."""
         if self._specimen is not None:
             eng, self.st = self._specimen
             return eng
@@ -488,8 +487,7 @@ class SimpleShear:
             if hi is None:  # not bracketed yet: a higher friction makes a looser packing
                 mu = 0.1 if mu == 0.0 else 2.0 * mu
             else:
-                f = (target - lo[1]) / (hi[1] - lo[1])
-                mu = lo[0] + min(0.85, max(0.15, f)) * (hi[0] - lo[0])
+                mu = _next_friction(tried, lo, hi, target)
         got = ", ".join(f"mu_p={m:.3g}: e={e:.4f}" for m, e in tried)
         raise ConfigError(
             f"specimen.void_ratio={target} was not reached within {sp.void_ratio_tolerance} in "
@@ -768,6 +766,33 @@ class SimpleShear:
             )
         else:
             self.writer.flush(state="interrupted", message=msg + " before the shear stage; nothing to resume")
+
+
+def _next_friction(
+    tried: list[tuple[float, float]], lo: tuple[float, float], hi: tuple[float, float], target: float
+) -> float:
+    """The next preparation friction inside the bracket lo = (mu, e < target), hi = (mu, e > target).
+
+    e(mu) is monotone on average but chaotic in detail: neighbouring frictions scatter by up to 0.008 in
+    e on the loose side (measured), more than the usual tolerance of 0.005, so a plain secant through
+    the bracket's ends chases noise. The root is predicted instead from a least-squares line through
+    every trial within 0.03 of the target in e (the bracket's ends among them; with only those two it is
+    the secant), and kept at least 15% of the bracket's width away from its ends (safeguarded regula
+    falsi). A friction is never tried twice (a trial is deterministic)."""
+    near = [(m, e) for m, e in tried if abs(e - target) <= 0.03] or [lo, hi]
+    m = np.array([x[0] for x in near])
+    e = np.array([x[1] for x in near])
+    slope, icpt = np.polyfit(m, e, 1) if len(near) >= 2 and np.ptp(m) > 0 else (0.0, 0.0)
+    if slope > 0:
+        root = (target - icpt) / slope
+    else:  # no usable trend among the near points: the secant of the bracket
+        root = lo[0] + (target - lo[1]) / (hi[1] - lo[1]) * (hi[0] - lo[0])
+    width = hi[0] - lo[0]
+    mu = min(hi[0] - 0.15 * width, max(lo[0] + 0.15 * width, root))
+    done = {x[0] for x in tried}
+    while mu in done:  # pragma: no cover - only if the clamp lands exactly on an earlier trial
+        mu = 0.5 * (mu + hi[0])
+    return float(mu)
 
 
 def _ratio(sigma: np.ndarray) -> float:
