@@ -141,7 +141,10 @@ def plot(rows: list[dict], path: Path) -> None:
     for proto, marker in zip(protos, "osD^v<>", strict=False):
         sel = [r for r in rows if r["protocol"] == proto]
         mus = sorted({r["mu"] for r in sel})
-        for ax, key, label in ((axes[0], "K0_walls", "K0 (walls)"), (axes[1], "a_all", "fabric a (all contacts)")):
+        for ax, key, label in (
+            (axes[0], "K0_walls", "K0 (walls)"),
+            (axes[1], "a_all", "fabric a (all contacts)"),
+        ):
             e = [np.mean([r["e"] for r in sel if r["mu"] == m]) for m in mus]
             y = [np.mean([r[key] for r in sel if r["mu"] == m]) for m in mus]
             ye = [np.std([r[key] for r in sel if r["mu"] == m], ddof=1) if len(sel) > 1 else 0 for m in mus]
@@ -154,7 +157,9 @@ def plot(rows: list[dict], path: Path) -> None:
         ax.axvline(0.22, color="0.6", lw=0.8, ls="--")
         ax.axvline(0.26, color="0.6", lw=0.8, ls=":")
     axes[0].legend(fontsize=6)
-    fig.suptitle("preparation trade-off (labels: compaction friction mu; dashed e = 0.22, dotted 0.26)", fontsize=8)
+    fig.suptitle(
+        "preparation trade-off (labels: compaction friction mu; dashed e = 0.22, dotted 0.26)", fontsize=8
+    )
     fig.savefig(path, dpi=150)
 
 

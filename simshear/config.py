@@ -114,7 +114,10 @@ class Specimen(Strict):
         0.005, gt=0.0, le=0.1, description="allowed |e - target| after consolidation [-]"
     )
     max_preparation_trials: int = Field(
-        12, ge=1, le=50, description="trials of the preparation (friction) iteration that meets the void ratio"
+        12,
+        ge=1,
+        le=50,
+        description="trials of the preparation (friction) iteration that meets the void ratio",
     )
     preparation: Literal["oedometric", "deposition", "radius_expansion"] = Field(
         "oedometric",

@@ -201,7 +201,9 @@ def test_top_wall_drift_against_the_side_walls(tmp_path, motion):
     drift = top_dx - side_dx
     if motion == "configured":
         assert top_dx[-1] == pytest.approx(cfg.shear.top_velocity * t[-1], rel=1e-9)
-        expected = np.array([np.trapezoid(cfg.shear.top_velocity - rate * h[: k + 1], t[: k + 1]) for k in range(len(t))])
+        expected = np.array(
+            [np.trapezoid(cfg.shear.top_velocity - rate * h[: k + 1], t[: k + 1]) for k in range(len(t))]
+        )
         # (w - h) x rate: h is about 0.92 w in the tiny frame, so the ends drift by ~8% of the displacement
         assert drift[-1] == pytest.approx(expected[-1], rel=0.02)
         assert drift[-1] > 0.05 * top_dx[-1]

@@ -6,7 +6,10 @@ What is checked, with the reason for each bound:
 - the energy budget of the shear stage closes to 0.1% of the boundary work (the leapfrog budget is exact
   up to O(dt^2) terms; measured ~5e-5 on this test, so 1e-3 leaves margin for other seeds and machines);
 - the dense specimen contracts slightly at first, then dilates (Fig 4 of the paper); the loose one ends
-  denser than the dense one (it dilates less or contracts).
+  denser than the dense one (it dilates less or contracts);
+- both start from the one-dimensional (oedometric) preparation's K0 state: sigma_xx / sigma_yy from the
+  walls at gamma = 0 below 0.9 (measured 0.75-0.80 dense, 0.60-0.70 loose over seeds 1-4; a specimen
+  jammed isotropically by radius expansion gives 0.9 +- 0.2).
 """
 
 from __future__ import annotations
@@ -51,3 +54,13 @@ def test_dense_contracts_then_dilates_and_loose_dilates_less(runs):
     assert ev[early].max() > 0.0  # initial contraction (compression positive)
     assert ev[-1] < -0.005  # then clear dilation
     assert runs["loose"].series["volumetric_strain"][-1] > ev[-1] + 0.005
+
+
+@pytest.mark.parametrize("name", ["dense", "loose"])
+def test_specimens_start_in_a_k0_state(runs, name):
+    s = runs[name].series
+    f = s["wall_force"][0]  # (4, 2): walls 0 bottom, 1 left, 2 right, 3 top
+    sxx = 0.5 * (abs(f[1, 0]) + abs(f[2, 0])) / s["height"][0]
+    syy = f[3, 1] / runs[name].config.specimen.width
+    assert runs[name].config.specimen.preparation == "oedometric"
+    assert sxx / syy < 0.9
