@@ -35,12 +35,22 @@ def load() -> float:
     return os.getloadavg()[0]
 
 
-def timed(cmd: list[str]) -> tuple[float, float, float]:
-    """(wall s, load before, load after) of one command, which must succeed."""
-    before = load()
+def pressure() -> float:
+    """CPU pressure: % of the last 10 s in which some runnable task waited for a CPU (Linux PSI; NaN
+    without it). Unlike the load average it sees the load of other containers on the same cores."""
+    try:
+        line = Path("/proc/pressure/cpu").read_text().splitlines()[0]
+        return float(line.split("avg10=")[1].split()[0])
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def timed(cmd: list[str]) -> tuple[float, float, float, float]:
+    """(wall s, load before, load after, CPU pressure before [%]) of one command, which must succeed."""
+    before, psi = load(), pressure()
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0, before, load()
+    return time.perf_counter() - t0, before, load(), psi
 
 
 def main() -> int:
@@ -76,7 +86,7 @@ def main() -> int:
                     "-q",
                     *EXECUTORS[name],
                 ]
-                wall, l0, l1 = timed(cmd)
+                wall, l0, l1, psi = timed(cmd)
                 rec = {
                     "what": f"sweep {name}",
                     "round": rnd,
@@ -84,6 +94,7 @@ def main() -> int:
                     "wall_s": wall,
                     "load_before": l0,
                     "load_after": l1,
+                    "cpu_pressure_before": psi,
                 }
                 results.append(rec)
                 if args.json:
@@ -96,7 +107,7 @@ def main() -> int:
                 for j in ("1", "2"):
                     out = work / f"study_r{rnd}_j{j}"
                     cmd = [*simshear, "study", args.config, *STUDY, "-o", str(out), "-q", "-j", j]
-                    wall, l0, l1 = timed(cmd)
+                    wall, l0, l1, psi = timed(cmd)
                     rec = {
                         "what": f"study -j {j}",
                         "round": rnd,
@@ -104,6 +115,7 @@ def main() -> int:
                         "wall_s": wall,
                         "load_before": l0,
                         "load_after": l1,
+                        "cpu_pressure_before": psi,
                     }
                     results.append(rec)
                     if args.json:
@@ -114,8 +126,10 @@ def main() -> int:
     print(
         f"\n{args.runs} runs of {Path(args.config).name} (seeds 1..{args.runs}), {os.cpu_count()} cores; load = 1-min load average"
     )
-    print("| round | executor | wall [s] | speed-up vs -j 1 (same round) | load before | load after |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| round | executor | wall [s] | speed-up vs -j 1 (same round) | load before | load after | CPU pressure before [%] |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for rec in results:
         base = next(
             (
@@ -127,7 +141,7 @@ def main() -> int:
         )
         sp = f"{base['wall_s'] / rec['wall_s']:.2f}" if base else "-"
         print(
-            f"| {rec['round']} | {rec['what']} | {rec['wall_s']:.1f} | {sp} | {rec['load_before']:.2f} | {rec['load_after']:.2f} |"
+            f"| {rec['round']} | {rec['what']} | {rec['wall_s']:.1f} | {sp} | {rec['load_before']:.2f} | {rec['load_after']:.2f} | {rec['cpu_pressure_before']:.1f} |"
         )
     return 0
 
