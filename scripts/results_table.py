@@ -1,0 +1,107 @@
+"""The README's results tables from the ensemble analyses of the paper's tests.
+
+    python scripts/results_table.py LABEL=DIR [LABEL=DIR ...]
+
+Each DIR is the output of ``simshear analyze RUN1.h5 RUN2.h5 ...`` (or ``simshear analyze SWEEPDIR``) of
+one ensemble of realisations, holding ``ensemble.json``. Prints two markdown tables: the state at
+gamma = 0 and the paper's findings, one column per ensemble, as mean +- standard error and, for the
+findings, the number of realisations in which each holds.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+STATE = [
+    ("void ratio e", "initial_state.void_ratio", ".4f"),
+    ("K0 = sigma_xx / sigma_yy, walls", "initial_state.k0_walls", ".2f"),
+    ("K0, circle", "initial_state.k0_circle", ".2f"),
+    ("q/p, circle", "initial_state.stress_ratio", ".3f"),
+    ("theta_sigma [deg]", "initial_state.theta_sigma_deg", ".0f"),
+    ("fabric a", "initial_state.a", ".3f"),
+    ("theta_a [deg]", "initial_state.theta_a_deg", ".0f"),
+    ("a_n", "initial_state.a_n", ".3f"),
+    ("coordination number", "initial_state.coordination_number", ".2f"),
+]
+SHEAR = [
+    ("first peak of q/p (circle)", "first_peak_stress_ratio", ".3f"),
+    ("gamma at that peak", "shear_strain_at_first_peak", ".3f"),
+    ("maximum of q/p over gamma <= 0.15", "max_stress_ratio", ".3f"),
+    ("gamma at the maximum", "shear_strain_at_max_stress_ratio", ".3f"),
+    ("first peak of tau/sigma (top wall)", "first_peak_boundary_stress_ratio", ".3f"),
+    ("gamma at that peak", "shear_strain_at_first_peak_boundary", ".3f"),
+    ("eps_v at gamma 0.15 (compression +)", "final_volumetric_strain", ".4f"),
+    ("MAE of Eq 14 / Eq 16 against q/p", ("mae_eq14", "mae_eq16"), ".4f"),
+    ("M (q/p at the end)", "critical_stress_ratio", ".3f"),
+    (
+        "MAE of Eq 21 / Eq 22, circle, plastic strains",
+        ("dilatancy.variants.circle_plastic.mae_eq21", "dilatancy.variants.circle_plastic.mae_eq22"),
+        ".3f",
+    ),
+    (
+        "MAE of Eq 21 / Eq 22, boundary, plastic strains",
+        ("dilatancy.variants.boundary_plastic.mae_eq21", "dilatancy.variants.boundary_plastic.mae_eq22"),
+        ".3f",
+    ),
+    (
+        "M that fits the DEM best, Eq 21 (circle, plastic)",
+        "dilatancy.variants.circle_plastic.best_fit_M.M_eq21",
+        ".3f",
+    ),
+]
+CLAIMS = [
+    ("stress lags the strain rate (gamma <= 0.01) [deg]", "stress_lags_strain_rate", ".1f"),
+    ("fabric lags the stress (up to the first peak) [deg]", "fabric_lags_stress", ".1f"),
+    ("Eq 14 closer to q/p than Eq 16 (MAE difference)", "eq14_closer_than_eq16", ".4f"),
+    ("Eq 21 less dilatant than Eq 22 (mean difference)", "eq21_less_dilatant_than_eq22", ".4f"),
+    ("Eq 21 closer to the DEM than Eq 22, circle (MAE difference)", "eq21_closer_than_eq22_circle_plastic", ".4f"),
+    (
+        "Eq 21 closer to the DEM than Eq 22, boundary (MAE difference)",
+        "eq21_closer_than_eq22_boundary_plastic",
+        ".4f",
+    ),
+    ("the specimen dilates (final eps_v < 0)", "dilates", ".4f"),
+    ("first peak within 0.02 of gamma 0.09", "peak_near_0.09", ".3f"),
+]
+
+
+def _ms(stat: dict | None, fmt: str) -> str:
+    if not stat or stat.get("n", 0) == 0:
+        return "n/a"
+    return f"{stat['mean']:{fmt}} +- {stat['se']:{fmt}}"
+
+
+def _cell(scalars: dict, key, fmt: str) -> str:
+    if isinstance(key, tuple):
+        return " / ".join(_ms(scalars.get(k), fmt) for k in key)
+    return _ms(scalars.get(key), fmt)
+
+
+def main(argv: list[str]) -> None:
+    cols = []
+    for item in argv:
+        label, _, d = item.partition("=")
+        cols.append((label, json.loads((Path(d) / "ensemble.json").read_text())))
+    n = ", ".join(f"{label}: {len(j['runs'])} runs" for label, j in cols)
+    head = "| | " + " | ".join(label for label, _ in cols) + " |\n|---|" + "---|" * len(cols)
+    print(f"State at gamma = 0 and during the shear (mean +- standard error; {n})\n")
+    print(head)
+    for name, key, fmt in STATE + SHEAR:
+        print(f"| {name} | " + " | ".join(_cell(j["scalars"], key, fmt) for _, j in cols) + " |")
+    print("\nThe paper's findings: realisations in which each holds (mean value +- standard error)\n")
+    print(head)
+    for name, key, fmt in CLAIMS:
+        cells = []
+        for _, j in cols:
+            c = j["claims"].get(key)
+            if c is None:
+                cells.append("n/a")
+                continue
+            cells.append(f"{c['holds_in']}/{c['decided']} ({c['value_mean']:{fmt}} +- {c['value_se']:{fmt}})")
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
