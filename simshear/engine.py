@@ -23,7 +23,7 @@ from dataclasses import fields
 import numba
 import numpy as np
 
-from simshear.core import OK, SLOT_OVERFLOW, WALL_OVERFLOW, NumericalError
+from simshear.core import GHOST_GROW, OK, SLOT_OVERFLOW, WALL_OVERFLOW, NumericalError
 from simshear.core.integrate import critical_timestep
 from simshear.core.loop import (
     E_BOUNDARY,
@@ -423,6 +423,8 @@ class Engine:
                 self._grow(slots=int(self.ist[I_NEED_SLOTS]) + 4)
             elif st == WALL_OVERFLOW:
                 self._grow(wall_capacity=2 * int(self.ist[I_NEED_WC]))
+            elif st == GHOST_GROW:  # lists rebuilt, step not begun: the next call sizes its buffer
+                continue
             elif st != OK:
                 raise NumericalError(st, self.step, f"dt = {self.dt:.4g} s, dt_crit = {self.dt_crit:.4g} s")
         p = self.particles

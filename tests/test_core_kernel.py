@@ -92,3 +92,64 @@ def test_checkpoint_restart_is_bit_for_bit(threads):
     for k in da:
         assert np.array_equal(da[k], dc[k], equal_nan=True), k
     assert a.n_rebuilds > 1
+
+
+def _windows(e, nchunk):
+    """The ghost windows of the parallel step for the engine's current lists (see core.loop)."""
+    from simshear.core.loop import _ghost_windows
+
+    n = e.particles.n
+    bounds = np.array([(n * c) // nchunk for c in range(nchunk + 1)], dtype=np.int64)
+    gwin = np.zeros(nchunk, dtype=np.int64)
+    return _ghost_windows(e.history.nbr, e.history.cnt, bounds, gwin, np.zeros(nchunk, dtype=np.int64))
+
+
+@pytest.mark.parametrize("threads", [3, 5, 7])
+def test_parallel_step_matches_naive_after_radius_growth(threads):
+    """Issue 10 case 18: the preparation grows the radii and forces a rebuild before each call; the
+    rebuild inside the parallel loop then widens the ghost windows past the buffer allocated at entry.
+    The new, larger buffer was never seen by the parallel region (numba keeps the array bound before
+    the loop), so the ghost forces of that step were lost. 30 disks in 3-7 chunks of 4-10."""
+    from simshear.core.loop import I_REBUILD
+
+    e = packed_engine(threads=threads, n=30, seed=4)
+    ref = packed_engine(threads=1, n=30, seed=4)
+    full = e.particles.radius.copy()
+    grew = 0
+    # shrunk (no pair listed: windows of 1) and grown back into contact in one go (windows of 10-12)
+    for scale in (0.6, 1.0, 0.7, 1.01):
+        w0 = _windows(e, threads)
+        for eng in (e, ref):
+            eng.particles.radius[:] = full * scale
+            eng.ist[I_REBUILD] = 1
+        before = e.particles.copy()
+        # the springs and windows after the rebuild, read from a copy: `e` itself must enter the
+        # kernel with its old lists, as the preparation's engine does
+        probe = Engine.from_checkpoint(e.checkpoint())
+        probe._rebuild_now()
+        grew += _windows(probe, threads) > w0
+        pp, pw = history_dicts(probe)
+        params = dict(
+            kn_pp=e.kn_pp,
+            ks_pp=e.ks_pp,
+            mu_pp=e.mu_pp,
+            kn_pw=e.kn_pw,
+            ks_pw=e.ks_pw,
+            mu_pw=e.mu_pw,
+            dt=e.dt,
+            gravity=e.gravity,
+        )
+        f_ref, m_ref = forces(before, pp, params, e.walls.copy(), pw)
+        e.run(1)
+        ref.run(1)
+        # the same arithmetic up to summation order (see test_fast_forces_match_naive_loop); moments on
+        # the scale of force x radius, as some nearly cancel
+        fscale = np.max(np.abs(f_ref))
+        assert np.max(np.abs(e.particles.force - f_ref)) < 1e-12 * fscale
+        assert np.max(np.abs(e.particles.moment - m_ref)) < 1e-12 * fscale * np.max(full)
+        e.run(30)
+        ref.run(30)
+        # and against the serial loop over 30 more steps: round-off only (a lost ghost force is a
+        # jump of ~1e-6 m in one step, as at step 8027 of the tiny config)
+        assert np.max(np.abs(e.particles.pos - ref.particles.pos)) < 1e-12
+    assert grew == 2  # the windows widened at both growths, so the regression is exercised

@@ -13,6 +13,7 @@ code  name                    meaning
 4     SLOT_OVERFLOW           a particle has more neighbours than slots (handled by the Engine)
 5     WALL_OVERFLOW           more wall candidates than capacity (handled by the Engine)
 6     ENERGY_GROWTH           energy grows without a source (checked by the scenes between chunks)
+7     GHOST_GROW              the parallel step's ghost windows outgrew its buffer (handled by the Engine)
 ====  ======================  ===========================================================
 """
 
@@ -27,6 +28,7 @@ OUT_OF_BOUNDS = 3
 SLOT_OVERFLOW = 4
 WALL_OVERFLOW = 5
 ENERGY_GROWTH = 6
+GHOST_GROW = 7
 
 STATUS_NAMES = {
     OK: "ok",
@@ -36,6 +38,7 @@ STATUS_NAMES = {
     SLOT_OVERFLOW: "neighbour-slot overflow",
     WALL_OVERFLOW: "wall-candidate overflow",
     ENERGY_GROWTH: "energy growing without a source",
+    GHOST_GROW: "ghost-window growth",
 }
 
 _ADVICE = {

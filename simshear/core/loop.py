@@ -35,6 +35,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from simshear.core import GHOST_GROW
 from simshear.core.contacts import dashpot_weight, linear_contact
 from simshear.core.flags import JIT, JIT_INLINE, JIT_PAR
 from simshear.core.integrate import integrate_one
@@ -791,7 +792,14 @@ def run_parallel(
                 break
             g2 = _ghost_windows(nbr, cnt, bounds, gwin, dfirst)
             if g2 > ghost.shape[1]:
-                ghost = np.zeros((nchunk, g2, 3))
+                # The windows outgrew the buffer: return (the rebuild is done, the step not begun) and
+                # let the Engine call again, which sizes the buffer at entry. Never rebind `ghost` here:
+                # numba 0.68's prange below keeps using the array bound before this loop, so a new,
+                # larger buffer was never written, the ghost forces of the step were lost and rows past
+                # the old buffer's end were written out of bounds (issue 10 case 18: excessive overlap
+                # at step 8027 of configs/tiny.yaml with 3 threads).
+                status = GHOST_GROW
+                break
             _wall_chunks(wc_p, wc_n[0], bounds, cb)
         # one parallel region per step: pair sweep fused with the update of the rows no other chunk
         # touches; then (serially) ghost forces and the update of the few rows that received them
