@@ -5,9 +5,27 @@ file, 130 interrupted. User errors print a few plain lines on stderr and never a
 (`simshear --debug ...` shows one).
 """
 
+# ruff: noqa: E402  (the SIGTERM handler below is installed before the slower imports)
 from __future__ import annotations
 
+import os
+import signal
 import sys
+
+
+def _early_exit(signum, frame):  # noqa: ARG001
+    """SIGTERM while starting up (imports, before `main` runs): nothing is written yet, so stop at once
+    with the documented code 130 rather than the default 143."""
+    os.write(2, b"interrupted\n")
+    os._exit(130)
+
+
+# only as the command line (`simshear ...`, `python -m simshear`), never in a program importing us
+if os.path.basename(sys.argv[0] if sys.argv else "") in ("simshear", "__main__.py") and (
+    signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+):
+    signal.signal(signal.SIGTERM, _early_exit)
+
 from pathlib import Path
 from typing import Annotated
 
@@ -76,8 +94,10 @@ def validate(
 ) -> None:
     """Validate CONFIG and print the resolved config with the figures derived from it."""
     from simshear import config as cfgmod
+    from simshear.plan import plan
 
     cfg = cfgmod.load(config, set_ or [])
+    plan(cfg)  # refuses what cannot run (budgets, memory, timestep) before printing anything
     typer.echo(cfgmod.dump(cfg).rstrip())
     typer.echo("---")
     _echo_plan(cfg)
@@ -91,7 +111,16 @@ def run(
     ] = None,
     set_: SetOpt = None,
     resume: Annotated[
-        bool, typer.Option("--resume", help="continue the interrupted run in PATH (.h5)")
+        bool,
+        typer.Option(
+            "--resume", help="continue the interrupted or failed run in PATH (.h5); --set numerics.*"
+        ),
+    ] = False,
+    overwrite: Annotated[
+        bool,
+        typer.Option(
+            "--overwrite", help="replace an existing run file (kept until the new run's first flush)"
+        ),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="print nothing but errors")] = False,
 ) -> None:
@@ -99,23 +128,35 @@ def run(
     from simshear import runner
 
     if resume:
-        if set_ or out:
+        if out or overwrite:
             raise ConfigError(
-                "--resume continues a run as it was configured: --set and --out are not allowed"
+                "--resume continues a run in its own file: --out and --overwrite are not allowed"
             )
-        summary = runner.resume(path, quiet=quiet)
+        summary = runner.resume(_plain_path(path, "PATH"), quiet=quiet, overrides=set_ or [])
     else:
         from simshear import config as cfgmod
 
         cfg = cfgmod.load(path, set_ or [])
-        target = out or Path(f"{cfg.name}.h5")
+        # the default output: the current folder, the name (plain file-name text, see config.NAME_RULE)
+        target = _plain_path(out, "--out") if out is not None else Path(f"{cfg.name}.h5")
         if not quiet:
             _echo_plan(cfg)
-        summary = runner.run_config(cfg, target, quiet=quiet)
+        summary = runner.run_config(cfg, target, quiet=quiet, overwrite=overwrite)
     if not quiet:
         typer.echo(summary.line())
     for w in summary.warnings:
         typer.echo(f"warning: {w}", err=True)
+
+
+def _plain_path(path: Path, what: str) -> Path:
+    """Refuse a path that cannot name a file (a NUL byte, control characters) before anything is
+    touched; Python would otherwise fail half-way, after creating some of it."""
+    text = str(path)
+    if any(ord(ch) < 32 for ch in text):
+        raise ConfigError(
+            f"{what} {text!r}: contains control characters (e.g. a NUL byte); give a plain file path"
+        )
+    return path
 
 
 RunsArg = Annotated[list[Path], typer.Argument(help="one or more run files (.h5); several are overlaid")]
@@ -230,10 +271,16 @@ def study(
         typer.echo(line)
 
 
+def _interrupt(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: runs the app and maps errors to exit codes without tracebacks."""
     args = sys.argv[1:] if argv is None else argv
     _state["debug"] = "--debug" in args
+    if argv is None:
+        signal.signal(signal.SIGTERM, _interrupt)  # the command line: SIGTERM as SIGINT, exit 130
     try:
         rv = app(args=args, prog_name="simshear", standalone_mode=False)
         return rv if isinstance(rv, int) else 0

@@ -13,6 +13,7 @@ Scenes:
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -23,11 +24,20 @@ from simshear.errors import ConfigError
 
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
-Vec2 = tuple[float, float]
+# a pair of numbers: a YAML list is accepted for the tuple, its items stay strict numbers
+Vec2 = Annotated[tuple[float, float], Field(strict=False)]
+
+#: a run name is a label and the default output file's stem: plain file-name text, no path
+NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.,+=@-]{0,99}$"
+NAME_RULE = "letters, digits and _ . , + = @ - (not first), at most 100 characters, no path"
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+    """Every model: unknown keys refused, no NaN or infinity, and strict types. A config is a
+    scientific record: `width: "0.06"`, `friction: true` or `seed: 1.5` are refused rather than
+    coerced; an integer is accepted where a float belongs (`normal_stress: 130000`)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True, strict=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -101,6 +111,25 @@ class Numerics(Strict):
 # simple_shear scene
 
 
+def densest_void_ratio(radii: list[float]) -> float:
+    """A lower bound on the void ratio of ANY packing of disks with these radii [-].
+
+    Florian's bound (A. Florian, 1960; L. Fejes Toth, Lagerungen, 1972): no packing of disks with radii
+    in [q R, R] covers more of the plane than the triangle of three mutually touching disks of radii R,
+    qR, qR does; for one size (q = 1) that is the hexagonal packing, pi / (2 sqrt 3) = 0.9069, e = 0.1027,
+    for the paper's 3-5 mm mix (q = 0.6) 0.9119, e = 0.0967. The walls of the frame only lower the
+    density further, so a target at or below this bound is impossible and one above it is not refused
+    (the densest specimens made by radius expansion have e ~ 0.18).
+    """
+    q = min(radii) / max(radii)
+    a = 1.0 + q  # sides from the large disk's centre to the two small ones; the third side is 2q
+    apex = math.acos(max(-1.0, min(1.0, (2.0 * a * a - 4.0 * q * q) / (2.0 * a * a))))
+    base = 0.5 * (math.pi - apex)
+    covered = 0.5 * (apex + 2.0 * base * q * q)  # the three disks' sectors inside the triangle
+    density = covered / (0.5 * a * a * math.sin(apex))
+    return (1.0 - density) / density
+
+
 class Specimen(Strict):
     width: Positive = Field(0.16, description="inner width of the frame [m]")
     radii: list[Positive] = Field([0.003, 0.004, 0.005], min_length=1, description="disk radii [m]")
@@ -123,6 +152,18 @@ class Specimen(Strict):
             raise ValueError(
                 f"radii has {len(self.radii)} entries but counts has {len(self.counts)}; "
                 "they must have the same length"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _packable(self) -> Specimen:
+        e_min = densest_void_ratio(self.radii)
+        if self.void_ratio <= e_min:
+            raise ValueError(
+                f"void_ratio={self.void_ratio} is below what any packing of these disks can reach: "
+                f"disks with radii from {min(self.radii):g} to {max(self.radii):g} m cover at most "
+                f"{1.0 / (1.0 + e_min):.4f} of the plane (void ratio {e_min:.4f}, Florian's bound); allowed: "
+                f"void_ratio > {e_min:.4f} (radius expansion reaches about 0.18 with the paper's mix)"
             )
         return self
 
@@ -213,7 +254,7 @@ class ShearOutput(Strict):
 
 class SimpleShearConfig(Strict):
     scene: Literal["simple_shear"]
-    name: str = Field("simple_shear", min_length=1, description="run label")
+    name: str = Field("simple_shear", pattern=NAME_PATTERN, description="run label (" + NAME_RULE + ")")
     seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
     specimen: Specimen = Specimen()
     walls: Walls = Walls()
@@ -307,7 +348,7 @@ class ParticlesOutput(Strict):
 
 class ParticlesConfig(Strict):
     scene: Literal["particles"]
-    name: str = Field("particles", min_length=1, description="run label")
+    name: str = Field("particles", pattern=NAME_PATTERN, description="run label (" + NAME_RULE + ")")
     material: ParticlesMaterial = ParticlesMaterial()
     disks: list[Disk] = Field(min_length=1, description="the disks, listed explicitly")
     walls: list[Segment] = Field([], description="optional wall segments")
@@ -408,10 +449,7 @@ def parse_override(item: str) -> tuple[list[str | int], Any]:
     key = key.strip()
     if not key or any(not p for p in key.split(".")):
         raise ConfigError(f"--set {item!r}: the key {key!r} is empty or has an empty part")
-    try:
-        value = yaml.safe_load(raw) if raw.strip() else None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set {key}: value {raw!r} is not valid YAML ({_yaml_reason(exc)})") from None
+    value = parse_yaml(raw, f"--set {key}: value {_short(raw)}") if raw.strip() else None
     path: list[str | int] = [int(p) if p.isdigit() else p for p in key.split(".")]
     return path, value
 
@@ -454,21 +492,103 @@ def _yaml_reason(exc: yaml.YAMLError) -> str:
     return f"{problem} at line {mark.line + 1}, column {mark.column + 1}" if mark else str(problem)
 
 
+#: limits on what a config may be (a config is a few kB; the paper's is 2 kB, a particles scene of
+#: 10,000 disks about 1 MB): refused fast, before anything is built from it
+MAX_CONFIG_BYTES = 4 * 2**20
+MAX_NODES = 500_000  # YAML nodes, counting every expansion of an alias
+MAX_DEPTH = 32  # nesting of mappings and lists
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading floats as YAML 1.2 does: PyYAML (YAML 1.1) takes `1.0e8` and
+    `1e-3` for strings, which strict types would then refuse; quoted scalars stay strings."""
+
+
+_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_Loader.add_implicit_resolver(  # appended, so that integers still resolve as integers first
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?$"),
+    list("-+.0123456789"),
+)
+
+
+def _check_nodes(root: yaml.Node, where: str) -> None:
+    """Walk the composed YAML (before anything is constructed): refuse duplicate keys, nesting deeper
+    than MAX_DEPTH and more than MAX_NODES nodes counting alias expansions (an alias bomb of a few
+    hundred bytes expands to billions), naming the key path."""
+    budget = MAX_NODES
+    stack: list[tuple[yaml.Node, tuple[str, ...]]] = [(root, ())]
+    while stack:
+        node, path = stack.pop()
+        budget -= 1
+        key = ".".join(path) or "<top level>"
+        if budget < 0:
+            raise ConfigError(
+                f"{where}: more than {MAX_NODES:,} values (counting every use of an alias, near {key}); "
+                "a config is a few thousand at most"
+            )
+        if len(path) > MAX_DEPTH:
+            raise ConfigError(f"{where}: nested deeper than {MAX_DEPTH} levels at {key}")
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[str, int] = {}
+            for k, v in node.value:
+                name = str(k.value) if isinstance(k, yaml.ScalarNode) else "<complex key>"
+                line = k.start_mark.line + 1
+                if name in seen:
+                    dup = ".".join((*path, name))
+                    raise ConfigError(
+                        f"{where}: {dup}: duplicate key (lines {seen[name]} and {line}); each key may "
+                        "appear once (a second one would silently replace the first)"
+                    )
+                seen[name] = line
+                stack.append((v, (*path, name)))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((v, (*path, str(i))) for i, v in enumerate(node.value))
+
+
+def parse_yaml(text: str, where: str) -> Any:
+    """YAML text -> Python objects, with ConfigError (naming `where`) on every problem: syntax,
+    duplicate keys, nesting, alias expansion, integers too long to convert."""
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(
+            f"{where}: {len(text):,} characters; a config may have at most {MAX_CONFIG_BYTES:,}"
+        )
+    try:
+        loader = _Loader(text)
+        try:
+            root = loader.get_single_node()
+            if root is None:
+                return None
+            _check_nodes(root, where)
+            return loader.construct_document(root)
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{where}: not valid YAML ({_yaml_reason(exc)})") from None
+    except RecursionError:
+        raise ConfigError(f"{where}: nested too deeply (at most {MAX_DEPTH} levels)") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{where}: a value cannot be read ({exc})") from None
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping from a file, with a ConfigError naming the file on any problem."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
+        if len(raw) > MAX_CONFIG_BYTES:
+            raise ConfigError(
+                f"{path}: larger than {MAX_CONFIG_BYTES // 2**20} MiB; a config is a few kB (refused unread)"
+            )
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise ConfigError(f"{path}: is a directory, expected a YAML file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot be read ({exc})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({_yaml_reason(exc)})") from None
+    data = parse_yaml(text, str(path))
     if data is None:
         raise ConfigError(f"{path}: the file is empty; expected a mapping with at least 'scene'")
     if not isinstance(data, dict):
@@ -495,10 +615,7 @@ def load(path: str | Path, overrides: list[str] | None = None) -> SimpleShearCon
 
 def loads(text: str, overrides: list[str] | None = None) -> SimpleShearConfig | ParticlesConfig:
     """Like `load`, from YAML text (the resolved config stored in a run file)."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"not valid YAML ({_yaml_reason(exc)})") from None
+    data = parse_yaml(text, "config")
     if not isinstance(data, dict):
         raise ConfigError("expected a mapping of keys at the top level")
     apply_overrides(data, overrides or [])

@@ -33,6 +33,12 @@ class ConfigError(SimshearError):
         super().__init__("\n".join([head] + [f"  {p}" for p in self.problems]))
 
 
+class UsageError(SimshearError):
+    """A command that cannot be carried out as given (e.g. it would replace a run without --overwrite)."""
+
+    exit_code = EXIT_USAGE
+
+
 class RunFileError(SimshearError):
     """A file that cannot be read as (or written to as) a simshear run."""
 

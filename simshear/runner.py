@@ -92,13 +92,21 @@ class _Progress:
         self.bar.update(self.task, completed=min(max(frac, 0.0), 1.0), stage=info.get("stage", ""), info=text)
 
 
-def run_config(cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool = False) -> RunSummary:
-    """Run a validated config and write `out`; raises SimshearError subclasses on failure."""
+def run_config(
+    cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool = False, overwrite: bool = False
+) -> RunSummary:
+    """Run a validated config and write `out`; raises SimshearError subclasses on failure.
+
+    `out` is locked for the whole run (`simshear.io.hdf5.run_lock`: a second writer is refused); an
+    existing run file there is refused unless `overwrite`, and then kept until the new run's first
+    flush."""
+    from simshear.io.hdf5 import run_lock
     from simshear.plan import plan
 
-    plan(cfg)  # refuses an explicit timestep above the stability limit before anything is written
+    plan(cfg)  # refuses what cannot run (timestep, budgets, memory) before anything is written
     try:
-        return _run_config(cfg, out, quiet)
+        with run_lock(out):
+            return _run_config(cfg, Path(out), quiet, overwrite)
     except NumericalError as exc:  # name the config keys, not the engine's parameters
         exc.args = (in_config_terms(str(exc)),)
         raise
@@ -106,18 +114,20 @@ def run_config(cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool 
         raise ConfigError(in_config_terms(str(exc))) from exc
 
 
-def _run_config(cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool) -> RunSummary:
+def _run_config(
+    cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool, overwrite: bool
+) -> RunSummary:
     t0 = wallclock.perf_counter()
     with _Progress(not quiet) as progress:
         if isinstance(cfg, SimpleShearConfig):
             from simshear.scenes.simple_shear import SimpleShear
 
-            sim = SimpleShear(cfg, out, progress)
+            sim = SimpleShear(cfg, out, progress, overwrite=overwrite)
             sim.run()
             return _shear_summary(sim, out, t0)
         from simshear.scenes import particles
 
-        eng, timing = particles.run(cfg, out, progress)
+        eng, timing = particles.run(cfg, out, progress, overwrite=overwrite)
         wall = wallclock.perf_counter() - t0
         return RunSummary(
             out,
@@ -129,25 +139,34 @@ def _run_config(cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool
             timing["loop_s"],
             wall - timing["loop_s"] - timing["compile_s"],
             {},
+            warnings=list(timing.get("warnings", [])),
         )
 
 
 def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -> RunSummary:
     """Continue the interrupted run in `out` (simple-shear runs, from their last checkpoint);
     `overrides` may change numerics.* only."""
-    from simshear.io.hdf5 import read_run
+    from simshear.io.hdf5 import read_run, run_lock
     from simshear.scenes.simple_shear import SimpleShear
 
     t0 = wallclock.perf_counter()
-    run = read_run(out)
-    if run.scene != "simple_shear":
-        from simshear.errors import RunFileError
+    out = Path(out)
+    with run_lock(out):
+        run = read_run(out)
+        if run.scene != "simple_shear":
+            from simshear.errors import RunFileError
 
-        raise RunFileError(f"{out}: a {run.scene} run; only simple_shear runs can be resumed (run it again)")
-    with _Progress(not quiet) as progress:
-        sim = SimpleShear.resume(out, progress, overrides)
-        sim.continue_run()
-        return _shear_summary(sim, out, t0)
+            raise RunFileError(
+                f"{out}: a {run.scene} run; only simple_shear runs can be resumed (run it again)"
+            )
+        with _Progress(not quiet) as progress:
+            try:
+                sim = SimpleShear.resume(out, progress, overrides)
+                sim.continue_run()
+            except NumericalError as exc:
+                exc.args = (in_config_terms(str(exc)),)
+                raise
+            return _shear_summary(sim, out, t0)
 
 
 def _shear_inertial_number(out: Path) -> dict[str, Any]:

@@ -24,12 +24,14 @@ def place_disks(
     box: tuple[float, float, float, float],
     rng: np.random.Generator,
     max_attempts: int = 2000,
+    check=None,
 ) -> np.ndarray:
     """Random sequential placement of disks (largest first) inside box = (x0, y0, x1, y1) [m].
 
     Returns centres (N, 2) [m] in the order of `radius`; no two disks overlap and every disk lies inside
     the box. Raises ValueError when a disk finds no free spot in `max_attempts` tries (the box is too
-    full for random sequential addition: about 0.5 area fraction is the practical limit).
+    full for random sequential addition: about 0.5 area fraction is the practical limit). `check`, if
+    given, is called every 1000 disks (about 25 ms), e.g. to stop on a signal by raising.
     """
     x0, y0, x1, y1 = box
     n = radius.shape[0]
@@ -41,6 +43,8 @@ def place_disks(
     pos = np.zeros((n, 2))
     order = np.argsort(-radius, kind="stable")
     for k, i in enumerate(order):
+        if check is not None and k % 1000 == 999:
+            check()
         r = radius[i]
         if x1 - x0 < 2 * r or y1 - y0 < 2 * r:
             raise ValueError(f"disk of radius {r} m does not fit in the box {box}")

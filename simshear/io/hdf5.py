@@ -17,14 +17,22 @@ Layout (schema version `SCHEMA_VERSION`):
 Crash safety: nothing is written to the run file in place. Rows and frames are buffered in memory and
 each `flush()` copies the file, appends to the copy, rewrites the checkpoint, fsyncs and atomically
 renames the copy over the original. A run killed at any moment leaves the file of its last flush,
-complete and readable, losing at most one checkpoint interval.
+complete and readable, losing at most one checkpoint interval; a flush that fails (a full disk) leaves
+it too. A copy left by a kill during a flush (`OUT.h5.tmp`, `OUT.h5.new`) is removed by the next run or
+resume of the same file. `run_lock` gives one process at a time the right to write a run file.
+Replacing an existing run (`overwrite=True`) keeps the old file until the new run's first flush of
+data: a new run that fails or is interrupted before it leaves the old file as it was.
 """
 
 from __future__ import annotations
 
+import errno
+import fcntl
+import hashlib
 import os
 import shutil
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,7 +41,7 @@ import h5py
 import numpy as np
 
 from simshear import __version__
-from simshear.errors import RunFileError
+from simshear.errors import RunFileError, UsageError
 
 SCHEMA_VERSION = 1
 H5MD_VERSION = (1, 1)
@@ -73,53 +81,82 @@ class RunWriter:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self._buf = _Buffer()
+        self._staged: Path | None = None  # the new file while an old run it replaces is kept
+        self._config_yaml: str | None = None
+        self.kept_old = False  # a replacing run stopped before its first flush: the old file was kept
 
     # -- creation ------------------------------------------------------------------------------
     @classmethod
-    def create(cls, path: str | Path, config_yaml: str, scene: str) -> RunWriter:
-        """Start a new run file (refuses to overwrite a file that is not a simshear run)."""
+    def create(cls, path: str | Path, config_yaml: str, scene: str, overwrite: bool = False) -> RunWriter:
+        """Start a new run file. An existing file is refused unless it is a simshear run and `overwrite`
+        is given; then the old file stays until the first flush that is not a failure or interrupt."""
         w = cls(path)
         if w.path.exists():
             try:
                 with h5py.File(w.path, "r") as f:
-                    if "parameters" not in f or "schema_version" not in f["parameters"].attrs:
-                        raise RunFileError(
-                            f"{w.path}: exists and is not a simshear run; refusing to overwrite it"
-                        )
+                    is_run = "parameters" in f and "schema_version" in f["parameters"].attrs
             except OSError:
                 raise RunFileError(
                     f"{w.path}: exists and is not an HDF5 file; refusing to overwrite it"
                 ) from None
+            if not is_run:
+                raise RunFileError(f"{w.path}: exists and is not a simshear run; refusing to overwrite it")
+            if not overwrite:
+                raise UsageError(
+                    f"{w.path}: a run file exists there; refusing to replace it (give --overwrite to "
+                    "replace it, or another -o)"
+                )
         w.path.parent.mkdir(parents=True, exist_ok=True)
+        w.clean_leftovers()
         tmp = w._tmp()
-        with h5py.File(tmp, "w") as f:
-            h = f.create_group("h5md")
-            h.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
-            c = h.create_group("creator")
-            c.attrs["name"] = "simshear"
-            c.attrs["version"] = __version__
-            a = h.create_group("author")
-            a.attrs["name"] = os.environ.get("USER", "simshear user")
-            p = f.create_group("parameters")
-            p.attrs["scene"] = scene
-            p.attrs["schema_version"] = SCHEMA_VERSION
-            p.attrs["simshear_version"] = __version__
-            p.create_dataset("config_yaml", data=config_yaml)
-            f.create_group("particles/all")
-            f.create_group("observables")
-            s = f.create_group("simshear")
-            s.create_group("checkpoint")
-            st = s.create_group("status")
-            st.attrs["state"] = "running"
-            st.attrs["message"] = ""
-        w._commit(tmp)
+        try:
+            with h5py.File(tmp, "w") as f:
+                h = f.create_group("h5md")
+                h.attrs["version"] = np.array(H5MD_VERSION, dtype=np.int32)
+                c = h.create_group("creator")
+                c.attrs["name"] = "simshear"
+                c.attrs["version"] = __version__
+                a = h.create_group("author")
+                a.attrs["name"] = os.environ.get("USER", "simshear user")
+                p = f.create_group("parameters")
+                p.attrs["scene"] = scene
+                p.attrs["schema_version"] = SCHEMA_VERSION
+                p.attrs["simshear_version"] = __version__
+                p.attrs["config_sha256"] = config_digest(config_yaml)
+                p.create_dataset("config_yaml", data=config_yaml)
+                f.create_group("particles/all")
+                f.create_group("observables")
+                s = f.create_group("simshear")
+                s.create_group("checkpoint")
+                st = s.create_group("status")
+                st.attrs["state"] = "running"
+                st.attrs["message"] = ""
+            if w.path.exists():  # overwrite: the new run waits beside the old one until it has data
+                w._staged = w.path.with_name(w.path.name + ".new")
+                w._commit(tmp, w._staged)
+            else:
+                w._commit(tmp)
+        except (OSError, RuntimeError) as exc:
+            tmp.unlink(missing_ok=True)
+            raise _write_error(w.path, exc, "creating it") from None
         return w
+
+    def clean_leftovers(self) -> None:
+        """Remove the copies a kill during a flush may have left (call with the run's lock held)."""
+        for suffix in (".tmp", ".new"):
+            self.path.with_name(self.path.name + suffix).unlink(missing_ok=True)
+
+    def set_config(self, config_yaml: str) -> None:
+        """Replace the stored config (and its digest) at the next flush (a resume that changed numerics.*)."""
+        self._config_yaml = config_yaml
 
     @classmethod
     def reopen(cls, path: str | Path) -> RunWriter:
         """Continue writing an existing run file (after `read_checkpoint`)."""
         check_run_file(path)
-        return cls(path)
+        w = cls(path)
+        w.clean_leftovers()
+        return w
 
     # -- buffering -----------------------------------------------------------------------------
     def add_row(self, step: int, time: float, values: Mapping[str, Any]) -> None:
@@ -165,11 +202,26 @@ class RunWriter:
         message: str = "",
         attrs: Mapping[str, Any] | None = None,
     ) -> None:
-        """Write the buffered rows and frames, replace the checkpoint, set the status; atomically."""
+        """Write the buffered rows and frames, replace the checkpoint, set the status; atomically.
+
+        Raises RunFileError (the file of the last flush is kept) when the copy cannot be written."""
+        if self._staged is not None and state in ("failed", "interrupted"):
+            # the replacing run stopped before it had anything: keep the old run file as it was
+            self._staged.unlink(missing_ok=True)
+            self._staged = None
+            self.kept_old = True
+            self._buf = _Buffer()
+            return
+        if self.kept_old:
+            return
         tmp = self._tmp()
-        shutil.copyfile(self.path, tmp)
         try:
+            shutil.copyfile(self._staged or self.path, tmp)
             with h5py.File(tmp, "r+") as f:
+                if self._config_yaml is not None:
+                    del f["parameters/config_yaml"]
+                    f["parameters"].create_dataset("config_yaml", data=self._config_yaml)
+                    f["parameters"].attrs["config_sha256"] = config_digest(self._config_yaml)
                 self._write_series(f)
                 self._write_frames(f)
                 if checkpoint is not None:
@@ -183,9 +235,16 @@ class RunWriter:
                 for k, v in (attrs or {}).items():
                     st.attrs[k] = v
             self._commit(tmp)
+        except (OSError, RuntimeError) as exc:  # e.g. no space left on device
+            tmp.unlink(missing_ok=True)
+            raise _write_error(self.path, exc, "flushing") from None
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
+        if self._staged is not None:
+            self._staged.unlink(missing_ok=True)
+            self._staged = None
+        self._config_yaml = None
         self._buf = _Buffer()
 
     def _write_series(self, f: h5py.File) -> None:
@@ -252,13 +311,64 @@ class RunWriter:
     def _tmp(self) -> Path:
         return self.path.with_name(self.path.name + ".tmp")
 
-    def _commit(self, tmp: Path) -> None:
+    def _commit(self, tmp: Path, to: Path | None = None) -> None:
         fd = os.open(tmp, os.O_RDONLY)
         try:
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.replace(tmp, self.path)
+        os.replace(tmp, to or self.path)
+
+
+def config_digest(config_yaml: str) -> str:
+    """SHA-256 of the resolved config text, stored with the file and its checkpoint."""
+    return hashlib.sha256(config_yaml.encode("utf-8")).hexdigest()
+
+
+def _write_error(path: Path, exc: BaseException, doing: str) -> RunFileError:
+    text = str(exc).strip()
+    reason = getattr(exc, "strerror", None) or (text.splitlines()[-1] if text else type(exc).__name__)
+    if (isinstance(exc, OSError) and exc.errno == errno.ENOSPC) or "No space left" in text:
+        reason = "no space left on device"
+    kept = "the file of its last flush is kept" if path.exists() else "nothing was written"
+    return RunFileError(f"{path}: cannot be written while {doing} ({reason}); {kept}")
+
+
+@contextmanager
+def run_lock(path: str | Path) -> Iterator[None]:
+    """Hold an exclusive lock on the run file `path` (an flock on `path.lock`) for a block: a second
+    process that wants to write the same run file gets a RunFileError at once instead of interleaving
+    its flushes with ours. The lock file is removed at the end; a lock whose file was replaced under
+    us is retried, so removing it is safe. (flock is advisory and per host: a network file system
+    shared between machines, or a writer that is not simshear, is not kept out.)"""
+    path = Path(path)
+    lock = path.with_name(path.name + ".lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 32).decode("ascii", "replace").strip() or "?"
+            os.close(fd)
+            raise RunFileError(
+                f"{path}: another simshear process (pid {holder}) is writing this run file; wait for it "
+                "to finish or write to another file"
+            ) from None
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder removed it while we waited for it: lock the new one
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode("ascii"))
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
+        os.close(fd)
 
 
 def _write_tree(group: h5py.Group, tree: Mapping[str, Any]) -> None:
@@ -290,19 +400,60 @@ def check_run_file(path: str | Path) -> None:
     path = Path(path)
     if not path.exists():
         raise RunFileError(f"{path}: no such file")
+    if path.is_dir():
+        raise RunFileError(f"{path}: is a directory, not a run file")
     try:
         with h5py.File(path, "r") as f:
             if "parameters" not in f or "schema_version" not in f["parameters"].attrs:
                 raise RunFileError(
                     f"{path}: is an HDF5 file but not a simshear run (no /parameters schema_version)"
                 )
-            version = int(f["parameters"].attrs["schema_version"])
+            raw = f["parameters"].attrs["schema_version"]
+            if not (
+                isinstance(raw, (int, np.integer)) or (isinstance(raw, np.ndarray) and raw.dtype.kind in "iu")
+            ):
+                raise RunFileError(
+                    f"{path}: /parameters schema_version is {raw!r}, not an integer: a damaged or foreign file"
+                )
+            version = int(raw)
     except OSError as exc:
         raise RunFileError(f"{path}: not a readable HDF5 file ({exc})") from None
     if version > SCHEMA_VERSION:
         raise RunFileError(
             f"{path}: schema version {version} is newer than this simshear reads ({SCHEMA_VERSION}); upgrade simshear"
         )
+
+
+def check_series(run: Run) -> None:
+    """Refuse a run whose series cannot be from one simshear process: records out of order (steps not
+    increasing, as when two processes wrote the same file) or a strain that is not finite."""
+    s = run.series
+    step = np.asarray(s.get("step", np.zeros(0)))
+    if step.size > 1 and not np.all(np.diff(step) > 0):
+        k = int(np.argmax(np.diff(step) <= 0))
+        raise RunFileError(
+            f"{run.path}: /observables steps are not increasing (row {k + 1}: {int(step[k])} then "
+            f"{int(step[k + 1])}): records from more than one run are interleaved; the file cannot be analysed"
+        )
+    for name in ("time", "shear_strain", "volumetric_strain"):
+        if name not in s:
+            continue
+        v = np.asarray(s[name], dtype=np.float64)
+        if not np.all(np.isfinite(v)):
+            k = int(np.argmax(~np.isfinite(v)))
+            raise RunFileError(
+                f"{run.path}: /observables/{name} has a non-finite value at row {k}: a damaged file"
+            )
+        if name == "time" and v.size > 1 and not np.all(np.diff(v) > 0):
+            raise RunFileError(
+                f"{run.path}: /observables/time is not increasing: a damaged or interleaved file"
+            )
+        if name == "shear_strain" and v.size > 1 and not np.all(np.diff(v) >= -1e-9):
+            k = int(np.argmax(np.diff(v) < -1e-9))
+            raise RunFileError(
+                f"{run.path}: /observables/shear_strain decreases at row {k + 1} ({v[k]:.6g} then {v[k + 1]:.6g}): "
+                "records from more than one run are interleaved; the file cannot be analysed"
+            )
 
 
 @dataclass
@@ -358,31 +509,59 @@ class Run:
 
 
 def read_run(path: str | Path) -> Run:
-    """Open a run file for analysis (what was flushed: a running or killed run reads up to its last flush)."""
+    """Open a run file for analysis (what was flushed: a running or killed run reads up to its last flush).
+
+    Raises RunFileError naming what is missing or unreadable in a damaged or partial file."""
     check_run_file(path)
     path = Path(path)
-    with h5py.File(path, "r") as f:
-        p = f["parameters"]
-        cfg = p["config_yaml"][()]
-        series: dict[str, np.ndarray] = {}
-        for name, g in f["observables"].items():
-            series[name] = g["value"][()]
-            series.setdefault("step", g["step"][()])
-            series.setdefault("time", g["time"][()])
-        n_frames = f["particles/all/position/step"].shape[0] if "particles/all/position" in f else 0
-        status = dict(f["simshear/status"].attrs)
-        return Run(
-            path=path,
-            scene=str(p.attrs["scene"]),
-            config_yaml=cfg.decode() if isinstance(cfg, bytes) else str(cfg),
-            status={k: (v.item() if isinstance(v, np.generic) else v) for k, v in status.items()},
-            series=series,
-            n_frames=n_frames,
-        )
+    where = "/"
+    try:
+        with h5py.File(path, "r") as f:
+            for need in ("parameters/config_yaml", "observables", "simshear/status"):
+                if need not in f:
+                    raise RunFileError(f"{path}: /{need} is missing: a damaged or partial run file")
+            p = f["parameters"]
+            where = "/parameters/config_yaml"
+            cfg = p["config_yaml"][()]
+            series: dict[str, np.ndarray] = {}
+            for name, g in f["observables"].items():
+                where = f"/observables/{name}"
+                if not isinstance(g, h5py.Group) or not all(k in g for k in ("step", "time", "value")):
+                    raise RunFileError(f"{path}: {where} lacks step, time or value: a damaged run file")
+                series[name] = g["value"][()]
+                series.setdefault("step", g["step"][()])
+                series.setdefault("time", g["time"][()])
+                if len(series[name]) != len(series["step"]):
+                    raise RunFileError(
+                        f"{path}: {where} has {len(series[name])} rows where the series have "
+                        f"{len(series['step'])}: a damaged run file"
+                    )
+            where = "/particles/all/position"
+            n_frames = f["particles/all/position/step"].shape[0] if "particles/all/position" in f else 0
+            where = "/simshear/status"
+            status = dict(f["simshear/status"].attrs)
+            scene = str(p.attrs.get("scene", ""))
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise RunFileError(f"{path}: {where} cannot be read ({exc}): a damaged run file") from None
+    return Run(
+        path=path,
+        scene=scene,
+        config_yaml=cfg.decode() if isinstance(cfg, bytes) else str(cfg),
+        status={k: (v.item() if isinstance(v, np.generic) else v) for k, v in status.items()},
+        series=series,
+        n_frames=n_frames,
+    )
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """The checkpoint tree of a run file (empty if the run never reached its first checkpoint)."""
     check_run_file(path)
-    with h5py.File(path, "r") as f:
-        return _read_tree(f["simshear/checkpoint"])
+    try:
+        with h5py.File(path, "r") as f:
+            if "simshear/checkpoint" not in f:
+                return {}
+            return _read_tree(f["simshear/checkpoint"])
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise RunFileError(
+            f"{path}: /simshear/checkpoint cannot be read ({exc}): a damaged run file"
+        ) from None

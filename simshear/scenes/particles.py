@@ -15,6 +15,7 @@ import numpy as np
 
 from simshear.config import ParticlesConfig, dump
 from simshear.engine import Engine, warmup
+from simshear.errors import RunFileError
 from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter
 from simshear.scenes import build_engine
 from simshear.state import Particles, Walls
@@ -66,15 +67,50 @@ def observe(eng: Engine) -> dict[str, np.ndarray | float | int]:
     return row
 
 
-def run(cfg: ParticlesConfig, out: Path, progress=None) -> tuple[Engine, dict[str, float]]:
+def outside_walls(eng: Engine) -> np.ndarray:
+    """Indices of the particles whose centre lies outside the box spanned by the walls' end points
+    (the walls' domain): a particle there has tunnelled through a wall or was never inside."""
+    w = eng.walls
+    if w.n == 0:
+        return np.zeros(0, dtype=np.int64)
+    ends = np.concatenate([w.p0, w.p1])
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
+    x = eng.particles.pos
+    bad = np.any((x < lo) | (x > hi), axis=1)
+    return np.nonzero(bad)[0]
+
+
+def run(
+    cfg: ParticlesConfig, out: Path, progress=None, overwrite: bool = False
+) -> tuple[Engine, dict[str, float]]:
     """Run the scene for `cfg.duration` and write the run file `out`; returns the final engine and timing
-    (compile_s: compiling or loading the kernels, loop_s: inside the step loop) [s]."""
+    (compile_s: compiling or loading the kernels, loop_s: inside the step loop) [s], with the run's
+    warnings under "warnings". A run that stops on an error is marked failed in its file (interrupted
+    on SIGINT), with the message."""
     timing = {"compile_s": warmup(cfg.numerics.threads), "loop_s": 0.0}
     eng = build(cfg)
-    writer = RunWriter.create(out, dump(cfg), "particles")
+    writer = RunWriter.create(out, dump(cfg), "particles", overwrite=overwrite)
+    try:
+        warnings = _run(cfg, eng, writer, timing, progress)
+    except KeyboardInterrupt:
+        writer.discard()
+        writer.flush(state="interrupted", message="interrupted (a particles run cannot be resumed)")
+        raise
+    except RunFileError:
+        raise
+    except Exception as exc:
+        writer.discard()
+        writer.flush(state="failed", message=" ".join(str(exc).split()))
+        raise
+    timing["warnings"] = warnings  # type: ignore[assignment]
+    return eng, timing
+
+
+def _run(cfg: ParticlesConfig, eng: Engine, writer: RunWriter, timing, progress) -> list[str]:
     total = math.ceil(cfg.duration / eng.dt - 1e-9)
     every = cfg.output.interval
     last = wallclock.perf_counter()
+    warnings: list[str] = []
 
     def record() -> None:
         p = eng.particles
@@ -89,6 +125,15 @@ def run(cfg: ParticlesConfig, out: Path, progress=None) -> tuple[Engine, dict[st
         walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
         c = eng.contacts()
         writer.add_frame(eng.step, eng.time, fields, {k: getattr(c, k) for k in CONTACT_FIELDS}, walls)
+        if not warnings:
+            gone = outside_walls(eng)
+            if len(gone):
+                k = int(eng.ids[gone[0]])
+                warnings.append(
+                    f"disks[{k}] (and {len(gone) - 1} more) left the walls' domain by step {eng.step:,} "
+                    f"(t = {eng.time:.4g} s): it passed through a wall; lower numerics.timestep_factor, "
+                    "raise material.wall_kn or check gravity and velocities"
+                )
 
     record()
     done = 0
@@ -107,6 +152,6 @@ def run(cfg: ParticlesConfig, out: Path, progress=None) -> tuple[Engine, dict[st
     writer.flush(
         checkpoint={"engine": eng.checkpoint()},
         state="complete",
-        attrs={"step": eng.step, "time": eng.time, **timing},
+        attrs={"step": eng.step, "time": eng.time, **timing, "warnings": "\n".join(warnings)},
     )
-    return eng, timing
+    return warnings

@@ -39,18 +39,19 @@ import numpy as np
 
 from simshear import measure
 from simshear.analysis.fabric import fabric_vectors
-from simshear.config import SimpleShearConfig, dump, loads
-from simshear.core import ENERGY_GROWTH, NumericalError
+from simshear.config import SimpleShearConfig, densest_void_ratio, dump, loads
+from simshear.core import ENERGY_GROWTH, OVERLAP, NumericalError
 from simshear.core.loop import I_REBUILD
 from simshear.engine import Engine, warmup
-from simshear.errors import ConfigError, Interrupted
-from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, read_checkpoint, read_run
+from simshear.errors import ConfigError, Interrupted, RunFileError
+from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, read_checkpoint, read_run
 from simshear.scenes import build_engine, in_config_terms
 from simshear.specimen import mix_radii, place_disks
 from simshear.state import Particles, Walls
 
 BOTTOM, LEFT, RIGHT, TOP = 0, 1, 2, 3
 INITIAL_SCALE = 0.6  # radii at placement, as a fraction of their final size (area fraction ~0.3)
+PIECE_PARTICLE_STEPS = 20_000_000  # particle-steps per kernel call in the preparation (~1 s)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -272,10 +273,13 @@ class SimpleShear:
         out: Path,
         progress: ProgressFn | None = None,
         specimen: tuple[Engine, SceneState] | None = None,
+        overwrite: bool = False,
     ):
         """`specimen`: a consolidated engine and its scene state (from `prepare`) to shear instead of
-        preparing a new one, e.g. to shear one specimen at several settings (`simshear study`)."""
+        preparing a new one, e.g. to shear one specimen at several settings (`simshear study`).
+        `overwrite`: replace an existing run file at `out` (kept until the first flush of data)."""
         self._specimen = specimen
+        self._overwrite = overwrite
         self.cfg = cfg
         self.out = Path(out)
         self.progress = progress or (lambda info: None)
@@ -311,7 +315,7 @@ class SimpleShear:
         radius = mix_radii(sp.radii, sp.counts, rng)
         h = sp.height
         small = radius * INITIAL_SCALE
-        pos = place_disks(small, (0.0, 0.0, sp.width, h), rng)
+        pos = place_disks(small, (0.0, 0.0, sp.width, h), rng, check=self._check_stop)
         particles = Particles.from_disks(pos, radius, self.cfg.material.density)
         return particles, device_walls(sp.width, self.cfg.walls.length, h)
 
@@ -384,7 +388,21 @@ class SimpleShear:
         for trial in range(sp.max_preparation_trials):
             st.trial = trial
             st.mu_prep = mu
-            eng = self._consolidate_once(mu)
+            try:
+                eng = self._consolidate_once(mu)
+            except NumericalError as exc:
+                if exc.cause != OVERLAP or lo is not None or cfg.numerics.max_overlap_ratio < 0.1:
+                    raise
+                # an overlap of 10% of a radius or more in the densest (frictionless) trial, where the
+                # consolidation stress makes ~0.5% (130 kPa, kn 1e8): the disks do not fit the frame of
+                # this void ratio, a target below what this preparation reaches (issue 10 case 15)
+                raise ConfigError(
+                    f"specimen.void_ratio={target}: the disks overlap by more than numerics.max_overlap_ratio "
+                    f"while growing to full size in the frame of this void ratio (trial {trial + 1}, mu_p = "
+                    f"{mu:g}), so it is below the densest specimen this preparation makes; choose a larger "
+                    f"void ratio (frictionless radius expansion reaches about 0.18 with the paper's mix; "
+                    f"no packing of these disks is denser than e = {densest_void_ratio(sp.radii):.4f})"
+                ) from None
             e = void_ratio(eng, sp.width)
             tried.append((mu, e))
             if abs(e - target) <= sp.void_ratio_tolerance:
@@ -530,11 +548,28 @@ class SimpleShear:
     # -- bookkeeping ---------------------------------------------------------------------------
     def _advance(self, eng: Engine, steps: int) -> None:
         t0 = wallclock.perf_counter()
-        eng.run(steps)
+        if self.st.stage == "shear":  # the shear loop stops between its own chunks (resumable)
+            eng.run(steps)
+        else:
+            # the preparation is never resumed: stop within about a second of a signal, however large
+            # the specimen (pieces of at most PIECE_PARTICLE_STEPS; splitting a call changes nothing)
+            piece = max(1, PIECE_PARTICLE_STEPS // eng.particles.n)
+            left = steps
+            while left > 0:
+                k = min(piece, left)
+                eng.run(k)
+                left -= k
+                if left:
+                    self._check_stop()
         dt = wallclock.perf_counter() - t0
         self.timing["loop_s"] += dt
         self.timing["shear_s" if self.st.stage == "shear" else "prepare_s"] += dt
-        if self._stop and self.st.stage != "shear":  # the shear loop stops between its own steps
+        if self.st.stage != "shear":
+            self._check_stop()
+
+    def _check_stop(self) -> None:
+        """Raise Interrupted if a signal arrived (outside the shear loop, which checkpoints first)."""
+        if self._stop:
             raise Interrupted(self._stop)
 
     def _frame(self, eng: Engine, label: str) -> None:
@@ -553,7 +588,13 @@ class SimpleShear:
         )
 
     def _checkpoint_tree(self, eng: Engine) -> dict[str, Any]:
-        return {"engine": eng.checkpoint(), "scene": self.st.to_tree(), "timing": dict(self.timing)}
+        # the digest ties the checkpoint to the config it was made with (a resume refuses a mismatch)
+        return {
+            "engine": eng.checkpoint(),
+            "scene": self.st.to_tree(),
+            "timing": dict(self.timing),
+            "config_sha256": config_digest(dump(self.cfg)),
+        }
 
     def _maybe_checkpoint(self, eng: Engine, force: bool = False) -> None:
         now = wallclock.perf_counter()
@@ -585,7 +626,7 @@ class SimpleShear:
     # -- entry points --------------------------------------------------------------------------
     def run(self) -> SceneState:
         """Fresh run: prepare and consolidate, shear to the target, write everything."""
-        self.writer = RunWriter.create(self.out, dump(self.cfg), "simple_shear")
+        self.writer = RunWriter.create(self.out, dump(self.cfg), "simple_shear", overwrite=self._overwrite)
         return self._guarded(self._fresh)
 
     def _fresh(self) -> None:
@@ -617,13 +658,19 @@ class SimpleShear:
         run = read_run(out)
         if run.status.get("state") == "complete":
             raise ConfigError(f"{out}: the run is complete; there is nothing to resume")
-        cfg = loads(run.config_yaml, overrides)
-        sim = cls(cfg, out, progress)
         tree = read_checkpoint(out)
         if "engine" not in tree:
             raise ConfigError(
                 f"{out}: has no checkpoint to resume from (it stopped before the shear stage); run again"
             )
+        stored = tree.get("config_sha256")
+        if stored is not None and str(stored) != config_digest(run.config_yaml):
+            raise RunFileError(
+                f"{out}: /parameters/config_yaml is not the config its checkpoint was made with (SHA-256 "
+                "differs): the file was edited; refusing to resume it"
+            )
+        cfg = loads(run.config_yaml, overrides)
+        sim = cls(cfg, out, progress)
         sim.st = SceneState.from_tree(tree["scene"])
         sim.timing.update({k: float(v) for k, v in tree.get("timing", {}).items()})
         eng = Engine.from_checkpoint(_flatten(tree["engine"]))
@@ -634,6 +681,9 @@ class SimpleShear:
             sim.st.gamma_per_step = 0.0  # re-measured with the new timestep
         sim.eng = eng
         sim.writer = RunWriter.reopen(out)
+        if overrides:  # the file records the config it now runs with
+            sim.writer.set_config(dump(cfg))
+            sim.st.warn(f"resumed at step {eng.step:,} with " + ", ".join(f"--set {o}" for o in overrides))
         return sim
 
     def continue_run(self) -> SceneState:
@@ -648,26 +698,39 @@ class SimpleShear:
             except Interrupted:
                 self._interrupted()
                 raise
+            except RunFileError:  # the file itself cannot be written: nothing more to write into it
+                raise
             except NumericalError as exc:
-                self._failed(exc)
+                self._failed(exc, resumable=self.eng is not None and self.st.stage == "shear")
+                raise
+            except Exception as exc:  # a refusal in the preparation (ConfigError) or any other stop
+                self._failed(exc, resumable=False)
                 raise
         return self.st
 
-    def _failed(self, exc: NumericalError) -> None:
+    def _failed(self, exc: Exception, resumable: bool) -> None:
         """Keep the last good checkpoint (drop what came after it) and say why the run stopped."""
         if self.writer is None:
             return
         self.writer.discard()
-        resumable = self.eng is not None and self.st.stage == "shear"
         hint = (
             f"; resume from the last checkpoint with: simshear run --resume {self.out} "
             "--set numerics.timestep_factor=<smaller>"
             if resumable
             else ""
         )
-        msg = in_config_terms(str(exc)) + hint
+        text = in_config_terms(str(exc)).removeprefix("invalid config:").strip()
+        msg = " ".join(line.strip() for line in text.splitlines()) + hint
         self.writer.flush(state="failed", message=msg)
-        exc.args = (msg,)
+        if self.writer.kept_old:
+            kept = f" ({self.out}: the run it was to replace is kept as it was)"
+            if isinstance(exc, ConfigError):
+                exc.problems[-1] += kept
+                exc.args = (str(exc.args[0]) + kept,)
+            else:
+                exc.args = (str(exc) + kept,)
+        elif isinstance(exc, NumericalError):
+            exc.args = (msg,)
 
     def _interrupted(self) -> None:
         """Checkpoint where the signal stopped the loop (between two chunks) and mark the file."""
@@ -683,6 +746,8 @@ class SimpleShear:
             )
         else:
             self.writer.flush(state="interrupted", message=msg + " before the shear stage; nothing to resume")
+        if self.writer.kept_old:
+            self._stop = msg + f" ({self.out}: the run it was to replace is kept as it was)"
 
 
 def _ratio(sigma: np.ndarray) -> float:
