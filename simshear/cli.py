@@ -272,6 +272,8 @@ def study(
 
 
 def _interrupt(signum, frame):  # noqa: ARG001
+    # click turns a KeyboardInterrupt into a plain exit 130 without a word: remember that we raised it
+    _state["interrupted"] = True
     raise KeyboardInterrupt
 
 
@@ -279,10 +281,14 @@ def main(argv: list[str] | None = None) -> int:
     """Console entry point: runs the app and maps errors to exit codes without tracebacks."""
     args = sys.argv[1:] if argv is None else argv
     _state["debug"] = "--debug" in args
-    if argv is None:
-        signal.signal(signal.SIGTERM, _interrupt)  # the command line: SIGTERM as SIGINT, exit 130
+    if argv is None:  # the command line: SIGTERM as SIGINT, exit 130 with a word
+        signal.signal(signal.SIGTERM, _interrupt)
+        signal.signal(signal.SIGINT, _interrupt)
     try:
         rv = app(args=args, prog_name="simshear", standalone_mode=False)
+        if _state.get("interrupted"):
+            typer.echo("interrupted", err=True)
+            return EXIT_INTERRUPTED
         return rv if isinstance(rv, int) else 0
     except (TyperAbort, KeyboardInterrupt):
         if _state["debug"]:

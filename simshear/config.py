@@ -18,7 +18,15 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from simshear.errors import ConfigError
 
@@ -29,7 +37,14 @@ Vec2 = Annotated[tuple[float, float], Field(strict=False)]
 
 #: a run name is a label and the default output file's stem: plain file-name text, no path
 NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.,+=@-]{0,99}$"
-NAME_RULE = "letters, digits and _ . , + = @ - (not first), at most 100 characters, no path"
+NAME_RULE = "letters, digits, _ and (not first) . , + = @ -, at most 100 characters, no path"
+
+
+def _plain_name(value: str) -> str:
+    """A run name is validated before anything touches the file system: it becomes a file name."""
+    if not re.fullmatch(NAME_PATTERN, value):
+        raise ValueError(f"{value!r} is not a plain file name; allowed: {NAME_RULE}")
+    return value
 
 
 class Strict(BaseModel):
@@ -155,18 +170,6 @@ class Specimen(Strict):
             )
         return self
 
-    @model_validator(mode="after")
-    def _packable(self) -> Specimen:
-        e_min = densest_void_ratio(self.radii)
-        if self.void_ratio <= e_min:
-            raise ValueError(
-                f"void_ratio={self.void_ratio} is below what any packing of these disks can reach: "
-                f"disks with radii from {min(self.radii):g} to {max(self.radii):g} m cover at most "
-                f"{1.0 / (1.0 + e_min):.4f} of the plane (void ratio {e_min:.4f}, Florian's bound); allowed: "
-                f"void_ratio > {e_min:.4f} (radius expansion reaches about 0.18 with the paper's mix)"
-            )
-        return self
-
     @property
     def n_particles(self) -> int:
         return int(sum(self.counts))
@@ -254,7 +257,9 @@ class ShearOutput(Strict):
 
 class SimpleShearConfig(Strict):
     scene: Literal["simple_shear"]
-    name: str = Field("simple_shear", pattern=NAME_PATTERN, description="run label (" + NAME_RULE + ")")
+    name: str = Field("simple_shear", description="run label (" + NAME_RULE + ")")
+
+    _name = field_validator("name")(lambda cls, v: _plain_name(v))
     seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
     specimen: Specimen = Specimen()
     walls: Walls = Walls()
@@ -269,6 +274,14 @@ class SimpleShearConfig(Strict):
     @model_validator(mode="after")
     def _geometry(self) -> SimpleShearConfig:
         sp = self.specimen
+        e_min = densest_void_ratio(sp.radii)
+        if sp.void_ratio <= e_min:
+            raise ValueError(
+                f"specimen.void_ratio={sp.void_ratio} is below what any packing of these disks can reach: "
+                f"disks with radii from {min(sp.radii):g} to {max(sp.radii):g} m cover at most "
+                f"{1.0 / (1.0 + e_min):.4f} of the plane (void ratio {e_min:.4f}, Florian's bound); allowed: "
+                f"above {e_min:.4f} (radius expansion reaches about 0.18 with the paper's mix)"
+            )
         h = sp.height
         if h >= self.walls.length:
             raise ValueError(
@@ -348,7 +361,9 @@ class ParticlesOutput(Strict):
 
 class ParticlesConfig(Strict):
     scene: Literal["particles"]
-    name: str = Field("particles", pattern=NAME_PATTERN, description="run label (" + NAME_RULE + ")")
+    name: str = Field("particles", description="run label (" + NAME_RULE + ")")
+
+    _name = field_validator("name")(lambda cls, v: _plain_name(v))
     material: ParticlesMaterial = ParticlesMaterial()
     disks: list[Disk] = Field(min_length=1, description="the disks, listed explicitly")
     walls: list[Segment] = Field([], description="optional wall segments")

@@ -12,9 +12,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from simshear.config import ParticlesConfig, SimpleShearConfig
 from simshear.core import NumericalError
-from simshear.errors import ConfigError
+from simshear.errors import ConfigError, SimshearError
 from simshear.scenes import in_config_terms
 
 
@@ -184,6 +186,28 @@ def _shear_inertial_number(out: Path) -> dict[str, Any]:
         return {}
 
 
+def _fabric_warning(out: Path) -> list[str]:
+    """A warning when the recorded contact-normal anisotropy exceeds 1 (no distribution does: the
+    Fourier fit had too few contacts, e.g. a specimen barely loaded; see analysis.report)."""
+    from simshear.io.hdf5 import read_run
+
+    try:
+        s = read_run(out).series
+        a = np.asarray(s["fabric_circle"])[:, 0]
+        gamma = np.asarray(s["shear_strain"])
+    except (KeyError, IndexError, ValueError, OSError, SimshearError):
+        return []
+    bad = np.nonzero(a > 1.0)[0]
+    if not len(bad):
+        return []
+    k = int(bad[0])
+    return [
+        f"the contact-normal anisotropy a reaches {float(a.max()):.3g} > 1 from gamma = {float(gamma[k]):.4g} "
+        f"({int(np.asarray(s['contacts'])[k])} contacts in the specimen): too few contacts for the Fourier "
+        "fits, the fabric series is meaningless; raise shear.normal_stress or use more particles"
+    ]
+
+
 def _shear_summary(sim, out: Path, t0: float) -> RunSummary:
     eng = sim.eng
     st = sim.st
@@ -204,5 +228,6 @@ def _shear_summary(sim, out: Path, t0: float) -> RunSummary:
             **({"I": f"{inertial['I']:.2g}"} if math.isfinite(inertial.get("I", math.nan)) else {}),
         },
         warnings=[w for w in st.warnings.splitlines() if w]
-        + ([inertial["warning"]] if "warning" in inertial else []),
+        + ([inertial["warning"]] if "warning" in inertial else [])
+        + _fabric_warning(out),
     )

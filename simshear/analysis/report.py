@@ -51,8 +51,8 @@ from simshear.analysis.tensors import (
     non_coaxiality,
     stress_ratio,
 )
-from simshear.errors import ConfigError, RunFileError
-from simshear.io.hdf5 import Run, read_run
+from simshear.errors import ConfigError, RunFileError, SimshearError
+from simshear.io.hdf5 import Run, check_series, read_run
 
 __all__ = [
     "AnalysisResult",
@@ -76,6 +76,15 @@ __all__ = [
 ]
 
 PARTS = ("series", "fabric", "qp", "dilatancy")
+#: bounds of the options: rose diagrams at no more than MAX_STRAINS strains in [0, 1] (the largest
+#: target strain a config allows); bins of at least MIN_BIN_DEG (180 bins over a half turn)
+MAX_STRAINS = 20
+MIN_BIN_DEG = 1.0
+#: a Fourier fit of the contact normals from M contacts has a standard error of about sqrt(2 / M) in
+#: a (each normal contributes cos 2 theta, variance 1/2, and a = 2 <cos 2(theta - theta_a)>): below
+#: 50 contacts that is 0.2 or more, the size of the anisotropy itself, and the fit is flagged; a > 1
+#: is no distribution at all (E(theta) = (1 + a cos 2(theta - theta_a)) / 2 pi turns negative)
+MIN_FIT_CONTACTS = 50
 FORMATS = ("png", "pdf", "svg")
 REGIONS = ("circle", "all")
 ESTIMATORS = ("binned", "tensor")
@@ -120,7 +129,11 @@ def parse_options(
     """
     problems = []
     vals: list[float] = []
-    for item in str(strains).split(","):
+    items = str(strains).split(",")
+    if len(items) > MAX_STRAINS:
+        problems.append(f"--strains: {len(items)} strains given; allowed: at most {MAX_STRAINS}")
+        items = []
+    for item in items:
         item = item.strip()
         try:
             v = float(item)
@@ -129,10 +142,8 @@ def parse_options(
                 f"--strains {strains!r}: {item!r} is not a number; allowed: comma-separated strains >= 0"
             )
             continue
-        if not math.isfinite(v) or v < 0:
-            problems.append(
-                f"--strains {strains!r}: {item} is not allowed; allowed: finite shear strains >= 0"
-            )
+        if not math.isfinite(v) or v < 0 or v > 1:
+            problems.append(f"--strains {strains!r}: {item} is not allowed; allowed: shear strains in [0, 1]")
         else:
             vals.append(v)
     if not vals and not problems:
@@ -141,11 +152,11 @@ def parse_options(
         b = float(bins)
     except (TypeError, ValueError):
         b = math.nan
-    n_half = 180.0 / b if (math.isfinite(b) and b > 0) else math.nan
+    n_half = 180.0 / b if (math.isfinite(b) and b >= MIN_BIN_DEG) else math.nan
     if not (math.isfinite(n_half) and abs(n_half - round(n_half)) < 1e-9 and round(n_half) >= 3):
         problems.append(
-            f"--bins {bins}: the bin width [deg] must divide 180 into at least 3 bins; "
-            "allowed: e.g. 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"
+            f"--bins {bins}: the bin width [deg] must be at least {MIN_BIN_DEG:g} and divide 180 into at "
+            "least 3 bins; allowed: e.g. 1, 2, 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"
         )
     if region not in REGIONS:
         problems.append(f"--region {region!r}: allowed: {', '.join(REGIONS)}")
@@ -787,8 +798,36 @@ def analyze_run(
     region: str = "circle",
     estimator: str = "binned",
 ) -> RunAnalysis:
-    """Read one run file and compute its series table, rose-diagram fabrics and summary (no writing)."""
+    """Read one run file and compute its series table, rose-diagram fabrics and summary (no writing).
+
+    Raises RunFileError for a file that is damaged, partial or interleaved (steps or strains out of
+    order, non-finite strains), naming what is wrong."""
+    with _reading(path):
+        return _analyze_run(path, strains, bins, region, estimator)
+
+
+class _reading:
+    """Turn the errors of reading a damaged file (HDF5 errors, missing datasets, bad shapes) into a
+    RunFileError naming the file; our own errors pass through."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if exc is None or isinstance(exc, SimshearError) or not isinstance(exc, Exception):
+            return False
+        if isinstance(exc, (OSError, KeyError, RuntimeError, IndexError, ValueError, TypeError)):
+            text = " ".join(str(exc).split())[:200] or type(exc).__name__
+            raise RunFileError(f"{self.path}: cannot be analysed, the file is damaged ({text})") from None
+        return False
+
+
+def _analyze_run(path, strains, bins, region, estimator) -> RunAnalysis:
     run = read_run(path)
+    check_series(run)
     label = run_label(run)
     status = run_status(run)
     if run.scene != "simple_shear":
@@ -832,6 +871,13 @@ def analyze_run(
             entry["note"] = "no contacts in the frame"
         else:
             entry["n_contacts"] = fab.n_contacts
+            a_fit = fab.estimator("binned").a
+            if fab.n_contacts < MIN_FIT_CONTACTS or not a_fit <= 1.0:
+                entry["warning"] = (
+                    f"unreliable fit: {fab.n_contacts} contacts (at least {MIN_FIT_CONTACTS} wanted), a = {a_fit:.3g}"
+                    + (" > 1 is no distribution" if a_fit > 1.0 else "")
+                )
+                notes.append(f"gamma = {got:.4g}: {entry['warning']}")
             for est in ESTIMATORS:
                 an = fab.estimator(est)
                 entry[est] = {
@@ -847,6 +893,12 @@ def analyze_run(
                 rose_fabrics.append((req, k, got, fab))
                 used.add(k)
         roses.append(entry)
+    if "a" in table and np.any(np.asarray(table["a"]) > 1.0):
+        k = int(np.argmax(np.asarray(table["a"]) > 1.0))
+        notes.append(
+            f"the contact-normal anisotropy a exceeds 1 from gamma = {float(table['shear_strain'][k]):.4g} "
+            "(no distribution has a > 1): too few contacts for a Fourier fit; the fabric series is meaningless there"
+        )
     summary = summarize(run, table, roses, status)
     summary["notes"] = notes
     return RunAnalysis(
@@ -964,6 +1016,11 @@ def analyze_runs(
         raise ConfigError(f"parts {bad}: allowed: {', '.join(PARTS)}")
     opts = parse_options(",".join(repr(float(s)) for s in strains), bins, region, list(formats))
     analyses = [analyze_run(p, opts["strains"], opts["bins"], opts["region"], estimator) for p in paths]
+    with _reading(paths[0] if len(paths) == 1 else ", ".join(map(str, paths))):
+        return _write_all(analyses, paths, out, parts, opts)
+
+
+def _write_all(analyses, paths, out, parts, opts) -> AnalysisResult:
     for ra, lab in zip(analyses, _unique_labels([a.label for a in analyses]), strict=True):
         ra.label = lab
     out = Path(out) if out is not None else paths[0].with_name(paths[0].stem + "_analysis")

@@ -67,17 +67,18 @@ def observe(eng: Engine) -> dict[str, np.ndarray | float | int]:
     return row
 
 
-def outside_walls(eng: Engine) -> np.ndarray:
-    """Indices of the particles whose centre lies outside the box spanned by the walls' end points
-    (the walls' domain): a particle there has tunnelled through a wall or was never inside."""
+def wall_sides(eng: Engine) -> np.ndarray:
+    """(N, W) side of each wall each particle centre is on: +1 left of start->end, -1 right, 0 where
+    its projection falls beyond the segment's ends (there a wall cannot be passed through)."""
     w = eng.walls
-    if w.n == 0:
-        return np.zeros(0, dtype=np.int64)
-    ends = np.concatenate([w.p0, w.p1])
-    lo, hi = ends.min(axis=0), ends.max(axis=0)
     x = eng.particles.pos
-    bad = np.any((x < lo) | (x > hi), axis=1)
-    return np.nonzero(bad)[0]
+    if w.n == 0:
+        return np.zeros((x.shape[0], 0))
+    e = w.p1 - w.p0  # (W, 2)
+    d = x[:, None, :] - w.p0[None, :, :]  # (N, W, 2)
+    cross = e[None, :, 0] * d[..., 1] - e[None, :, 1] * d[..., 0]
+    s = np.einsum("nwk,wk->nw", d, e) / np.einsum("wk,wk->w", e, e)[None, :]
+    return np.where((s >= 0.0) & (s <= 1.0), np.sign(cross), 0.0)
 
 
 def run(
@@ -111,6 +112,7 @@ def _run(cfg: ParticlesConfig, eng: Engine, writer: RunWriter, timing, progress)
     every = cfg.output.interval
     last = wallclock.perf_counter()
     warnings: list[str] = []
+    sides0 = wall_sides(eng)  # a particle whose centre changes side of a wall passed through it
 
     def record() -> None:
         p = eng.particles
@@ -125,14 +127,15 @@ def _run(cfg: ParticlesConfig, eng: Engine, writer: RunWriter, timing, progress)
         walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
         c = eng.contacts()
         writer.add_frame(eng.step, eng.time, fields, {k: getattr(c, k) for k in CONTACT_FIELDS}, walls)
-        if not warnings:
-            gone = outside_walls(eng)
-            if len(gone):
-                k = int(eng.ids[gone[0]])
+        if not warnings and sides0.size:
+            crossed = np.nonzero(np.any(sides0 * wall_sides(eng) < 0.0, axis=1))[0]
+            if len(crossed):
+                k = int(eng.ids[crossed[0]])
+                more = f" (and {len(crossed) - 1} more)" if len(crossed) > 1 else ""
                 warnings.append(
-                    f"disks[{k}] (and {len(gone) - 1} more) left the walls' domain by step {eng.step:,} "
-                    f"(t = {eng.time:.4g} s): it passed through a wall; lower numerics.timestep_factor, "
-                    "raise material.wall_kn or check gravity and velocities"
+                    f"disks[{k}]{more} passed through a wall by step {eng.step:,} (t = {eng.time:.4g} s) and "
+                    "left the walls' domain: lower numerics.timestep_factor, raise material.wall_kn or "
+                    "check gravity and velocities"
                 )
 
     record()
