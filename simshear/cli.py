@@ -279,6 +279,18 @@ def _interrupt(signum, frame):  # noqa: ARG001
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point: runs the app and maps errors to exit codes without tracebacks."""
+    rc = _main(argv)
+    if argv is None and rc == EXIT_INTERRUPTED:
+        # CPython remembers a KeyboardInterrupt raised inside code it ran for a C extension even
+        # when we caught it, and then ends the process by SIGINT (-2) instead of exiting 130 (seen
+        # 1 time in 40 on SIGTERM during start-up). Everything is closed by now: exit as documented.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_INTERRUPTED)
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     args = sys.argv[1:] if argv is None else argv
     _state["debug"] = "--debug" in args
     if argv is None:  # the command line: SIGTERM as SIGINT, exit 130 with a word

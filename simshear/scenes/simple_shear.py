@@ -391,11 +391,13 @@ class SimpleShear:
             try:
                 eng = self._consolidate_once(mu)
             except NumericalError as exc:
-                if exc.cause != OVERLAP or lo is not None or cfg.numerics.max_overlap_ratio < 0.1:
+                # the overlap the consolidation stress itself makes, F / kn ~ 2 r sigma / kn over r
+                # (0.5% at 130 kPa on 5e7 N/m): far below the limit, an overlap in the densest
+                # (frictionless) trial means the disks do not fit the frame of this void ratio, a
+                # target below what this preparation reaches (issue 10 case 15), not a numerical failure
+                load = 2.0 * cfg.consolidation.normal_stress / cfg.material.contact_stiffness()["kn_pp"]
+                if exc.cause != OVERLAP or lo is not None or load > 0.5 * cfg.numerics.max_overlap_ratio:
                     raise
-                # an overlap of 10% of a radius or more in the densest (frictionless) trial, where the
-                # consolidation stress makes ~0.5% (130 kPa, kn 1e8): the disks do not fit the frame of
-                # this void ratio, a target below what this preparation reaches (issue 10 case 15)
                 raise ConfigError(
                     f"specimen.void_ratio={target}: the disks overlap by more than numerics.max_overlap_ratio "
                     f"while growing to full size in the frame of this void ratio (trial {trial + 1}, mu_p = "
