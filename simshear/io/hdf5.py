@@ -147,7 +147,8 @@ class RunWriter:
             self.path.with_name(self.path.name + suffix).unlink(missing_ok=True)
 
     def set_config(self, config_yaml: str) -> None:
-        """Replace the stored config (and its digest) at the next flush (a resume that changed numerics.*)."""
+        """Replace the stored config (and its digest) at the next flush with a checkpoint (a resume that
+        changed numerics.*): the file's config and its checkpoint always belong together."""
         self._config_yaml = config_yaml
 
     @classmethod
@@ -218,7 +219,8 @@ class RunWriter:
         try:
             shutil.copyfile(self._staged or self.path, tmp)
             with h5py.File(tmp, "r+") as f:
-                if self._config_yaml is not None:
+                new_config = self._config_yaml is not None and checkpoint is not None
+                if new_config:  # with the checkpoint made with it, so that the digests agree
                     del f["parameters/config_yaml"]
                     f["parameters"].create_dataset("config_yaml", data=self._config_yaml)
                     f["parameters"].attrs["config_sha256"] = config_digest(self._config_yaml)
@@ -244,7 +246,8 @@ class RunWriter:
         if self._staged is not None:
             self._staged.unlink(missing_ok=True)
             self._staged = None
-        self._config_yaml = None
+        if new_config:
+            self._config_yaml = None
         self._buf = _Buffer()
 
     def _write_series(self, f: h5py.File) -> None:
