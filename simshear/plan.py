@@ -21,6 +21,10 @@ MAX_FRAMES = 10_000
 #: evaluation measured at 810 B (N = 200,000), doubled for the run's bookkeeping (measurements,
 #: buffered frames, the flush's copies)
 BYTES_PER_PARTICLE = 1600
+#: run-file bytes per particle and frame: 7 floats of particle fields (56 B) and about two contacts
+#: (8 fields, 80 B each); the file budget is MAX_FILE_BYTES
+FRAME_BYTES_PER_PARTICLE = 216
+MAX_FILE_BYTES = 10 * 2**30
 #: cost of a particle-step on one core [s] (README, Performance: 0.034-0.040 us) and of placing one
 #: disk at random [s] (measured 25 us, pure Python, once per preparation trial)
 STEP_COST_S = 0.04e-6
@@ -102,6 +106,12 @@ def _check_budget(cfg, p: Plan) -> None:
         problems.append(
             f"{frames_key}: the run would write {p.frames:,} frames, more than the budget of "
             f"{MAX_FRAMES:,}; raise the interval"
+        )
+    size = float(p.frames) * p.n_particles * FRAME_BYTES_PER_PARTICLE
+    if size > MAX_FILE_BYTES and p.frames <= MAX_FRAMES:
+        problems.append(
+            f"{frames_key}: {p.frames:,} frames of {p.n_particles:,} particles make a run file of about "
+            f"{size / 2**30:.0f} GiB, more than the budget of {MAX_FILE_BYTES // 2**30} GiB; raise the interval"
         )
     avail = available_memory()
     if p.memory_bytes > avail:

@@ -451,6 +451,20 @@ def test_plan_refuses_intervals_beyond_the_record_budget(tmp_path, setting, key)
     assert not (tmp_path / "o.h5").exists()
 
 
+def test_plan_refuses_a_run_file_beyond_the_byte_budget():
+    # 2,000 frames (within the frame budget) of 100,000 disks: about 40 GiB
+    with pytest.raises(ConfigError, match=r"output.frame_interval: 2,0\d\d frames of 100,002 particles"):
+        from simshear.plan import plan
+
+        plan(
+            cfgmod.load(
+                DENSE,
+                ["specimen.counts=[100000, 1, 1]", "specimen.width=1.0", "walls.length=4.0"]
+                + ["output.frame_interval=7.5e-5"],
+            )
+        )
+
+
 def test_particles_record_budget(tmp_path):
     p = tmp_path / "p.yaml"
     p.write_text(PARTICLES.replace("duration: 2.0e-4", "duration: 100.0") + "output: {interval: 1}\n")
@@ -487,6 +501,25 @@ def test_resume_a_failed_run_with_a_smaller_timestep(tmp_path):
     assert run.status["timestep"] == pytest.approx(0.4 * 1.348e-05, rel=1e-3)
     assert "resumed at step" in run.status["warnings"]
     refused(cli("run", "--resume", out, "-o", tmp_path / "other.h5"), 2, "--out")
+
+
+def test_a_resumed_config_is_stored_only_with_its_checkpoint(copy_of):
+    """A resume that fails before its first checkpoint must not leave the file's config and its
+    checkpoint's digest disagreeing (a further resume would be refused)."""
+    from simshear.io.hdf5 import config_digest, read_checkpoint
+
+    out = copy_of()
+    old = read_run(out).config_yaml
+    w = RunWriter.reopen(out)
+    w.set_config(old.replace("timestep_factor: 0.8", "timestep_factor: 0.4"))
+    w.flush(state="failed", message="stopped before its checkpoint")
+    assert read_run(out).config_yaml == old
+    w.flush(checkpoint={"config_sha256": "x"}, state="interrupted")
+    run = read_run(out)
+    assert "timestep_factor: 0.4" in run.config_yaml
+    with h5py.File(out) as f:
+        assert f["parameters"].attrs["config_sha256"] == config_digest(run.config_yaml)
+    assert read_checkpoint(out)["config_sha256"] == "x"
 
 
 # ---------------------------------------------------------------------------------------------
