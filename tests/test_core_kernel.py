@@ -108,8 +108,9 @@ def _windows(e, nchunk):
 def test_parallel_step_matches_naive_after_radius_growth(threads):
     """Issue 10 case 18: the preparation grows the radii and forces a rebuild before each call; the
     rebuild inside the parallel loop then widens the ghost windows past the buffer allocated at entry.
-    The new, larger buffer was never seen by the parallel region (numba keeps the array bound before
-    the loop), so the ghost forces of that step were lost. 30 disks in 3-7 chunks of 4-10."""
+    The buffer reallocated there kept its old size (numba's array analysis), so the sweep wrote past
+    its end and the ghost forces of that step were lost or misplaced (forces off by 7e4 N, then
+    non-finite positions, before the fix). 30 disks in 3-7 chunks of 4-10."""
     from simshear.core.loop import I_REBUILD
 
     e = packed_engine(threads=threads, n=30, seed=4)

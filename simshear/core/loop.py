@@ -793,11 +793,12 @@ def run_parallel(
             g2 = _ghost_windows(nbr, cnt, bounds, gwin, dfirst)
             if g2 > ghost.shape[1]:
                 # The windows outgrew the buffer: return (the rebuild is done, the step not begun) and
-                # let the Engine call again, which sizes the buffer at entry. Never rebind `ghost` here:
-                # numba 0.68's prange below keeps using the array bound before this loop, so a new,
-                # larger buffer was never written, the ghost forces of the step were lost and rows past
-                # the old buffer's end were written out of bounds (issue 10 case 18: excessive overlap
-                # at step 8027 of configs/tiny.yaml with 3 threads).
+                # let the Engine call again, which sizes the buffer at entry. Never reallocate `ghost`
+                # here: numba 0.68's array analysis (parallel=True) gives an array re-bound in the loop
+                # around a prange the shape of its first allocation (the class of numba issue #6597),
+                # so the "larger" buffer had the old size, the sweep wrote past its end (no bounds
+                # checks) and the ghost forces of the step were lost or landed on other rows (issue 10
+                # case 18: excessive overlap at step 8027 of configs/tiny.yaml with 3 threads).
                 status = GHOST_GROW
                 break
             _wall_chunks(wc_p, wc_n[0], bounds, cb)
