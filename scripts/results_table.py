@@ -56,7 +56,11 @@ CLAIMS = [
     ("fabric lags the stress (up to the first peak) [deg]", "fabric_lags_stress", ".1f"),
     ("Eq 14 closer to q/p than Eq 16 (MAE difference)", "eq14_closer_than_eq16", ".4f"),
     ("Eq 21 less dilatant than Eq 22 (mean difference)", "eq21_less_dilatant_than_eq22", ".4f"),
-    ("Eq 21 closer to the DEM than Eq 22, circle (MAE difference)", "eq21_closer_than_eq22_circle_plastic", ".4f"),
+    (
+        "Eq 21 closer to the DEM than Eq 22, circle (MAE difference)",
+        "eq21_closer_than_eq22_circle_plastic",
+        ".4f",
+    ),
     (
         "Eq 21 closer to the DEM than Eq 22, boundary (MAE difference)",
         "eq21_closer_than_eq22_boundary_plastic",
