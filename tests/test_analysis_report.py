@@ -31,7 +31,7 @@ COLUMNS = [
     "dilatancy_rate", "coordination_number",
 ]  # fmt: skip
 SUMMARY_KEYS = [
-    "peak_stress_ratio", "shear_strain_at_peak", "critical_stress_ratio", "max_dilatancy_rate", "mae_eq14",
+    "max_stress_ratio", "shear_strain_at_max_stress_ratio", "critical_stress_ratio", "max_dilatancy_rate", "mae_eq14",
     "mae_eq16", "mae_eq21", "mae_eq22", "energy_balance_error_relative",
 ]  # fmt: skip
 
@@ -189,10 +189,12 @@ def test_interrupted_run(tiny_run, tmp_path):
 
 
 def test_known_stress_history_end_to_end(tiny_run, tmp_path):
-    """Replace the stress and volumetric strain of a real run file by a known history and read the
-    columns back from series.csv: theta_sigma, q/p and the dilatancy rate must come out exactly."""
+    """Replace the stress, the volumetric strain and the circle strain rate of a real run file by a known
+    history and read the columns back from series.csv: theta_sigma, q/p, the walls' and the circle's
+    dilatancy rates and the strain direction must come out exactly."""
     syn = tmp_path / "syn.h5"
     shutil.copy(tiny_run, syn)
+    c, g = -0.2, 0.05  # circle strain rate [1/s]: eps_v_dot = c, shear g (compression +)
     with h5py.File(syn, "r+") as f:
         gamma = f["observables/shear_strain/value"][()]
         T = gamma.size
@@ -200,13 +202,25 @@ def test_known_stress_history_end_to_end(tiny_run, tmp_path):
         ratio = np.linspace(0.1, 0.4, T)
         f["observables/stress/value"][...] = tensor_from_invariants(1.3e5, ratio * 1.3e5, theta)
         f["observables/volumetric_strain/value"][...] = -0.3 * gamma  # steady dilation
+        f["observables/strain_rate/value"][...] = np.array([[0.0, -g / 2], [-g / 2, c]])
     res = report.analyze_runs([syn], tmp_path / "o", parts=("series", "dilatancy"))
     _, data = _read_csv(tmp_path / "o" / "series.csv")
     np.testing.assert_allclose(data["theta_sigma"], np.degrees(theta), atol=1e-9)
     np.testing.assert_allclose(data["stress_ratio"], ratio, rtol=1e-12)
-    # d eps_s = sqrt(d gamma^2 + d eps_v^2), so d eps_v / d eps_s = -0.3 / sqrt(1.09) everywhere
-    np.testing.assert_allclose(data["dilatancy_rate"], -0.3 / math.sqrt(1.09), rtol=1e-6)
-    assert res.runs[0].summary["peak_stress_ratio"] == pytest.approx(0.4)
+    # walls: d eps_s = sqrt(d gamma^2 + d eps_v^2), so d eps_v / d eps_s = -0.3 / sqrt(1.09) everywhere
+    np.testing.assert_allclose(data["dilatancy_rate_boundary_total"], -0.3 / math.sqrt(1.09), rtol=1e-6)
+    # circle, total strains: a constant rate tensor integrates to eps_v = c t, eps_s = sqrt(c^2 + g^2) t
+    np.testing.assert_allclose(data["dilatancy_rate_circle_total"], c / math.hypot(c, g), rtol=1e-6)
+    # its major direction: 0.5 atan2(-2 e_xy, e_yy - e_xx) = 0.5 atan2(g, c)
+    np.testing.assert_allclose(data["theta_eps_circle_total"], np.degrees(0.5 * math.atan2(g, c)), atol=1e-9)
+    s = res.runs[0].summary
+    assert s["max_stress_ratio"] == pytest.approx(0.4)
+    assert s["dilatancy"]["default"] == "circle_plastic"
+    np.testing.assert_allclose(data["dilatancy_rate"], data["dilatancy_rate_circle_plastic"], rtol=0)
+    # plastic = total - elastic: the elastic part of a rising q/p at fixed p is a shear strain only,
+    # so the plastic rate differs from the total one and eps_v is unchanged (dp = 0)
+    np.testing.assert_allclose(data["eps_v_circle_plastic"], data["eps_v_circle_total"], atol=1e-15)
+    assert not np.allclose(data["eps_s_circle_plastic"], data["eps_s_circle_total"])
 
 
 def test_particles_scene(tmp_path):

@@ -36,6 +36,7 @@ __all__ = [
     "eq22",
     "local_derivative",
     "rate_ratio",
+    "strain_path",
     "stress_dilatancy",
 ]
 
@@ -114,6 +115,18 @@ def cumulative(t, rate) -> np.ndarray:
     if t.size > 1:
         out[1:] = np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))
     return out
+
+
+def strain_path(increments) -> tuple[np.ndarray, np.ndarray]:
+    """Accumulated volumetric and shear strain (T,), (T,) from strain increments (T-1, 2, 2) between
+    records (compression +), both 0 at the first record: eps_v = sum tr(d eps), eps_s = sum 2 q(d eps)
+    = sum sqrt((de_xx - de_yy)^2 + (2 de_xy)^2), Eq (17)'s measure (non-decreasing by construction)."""
+    d = np.asarray(increments, dtype=float)
+    if d.ndim != 3 or d.shape[1:] != (2, 2):
+        raise ValueError("increments must be (T-1, 2, 2)")
+    dv = d[:, 0, 0] + d[:, 1, 1]
+    ds = np.hypot(d[:, 0, 0] - d[:, 1, 1], d[:, 0, 1] + d[:, 1, 0])
+    return np.concatenate([[0.0], np.cumsum(dv)]), np.concatenate([[0.0], np.cumsum(ds)])
 
 
 def rate_ratio(eps_v_dot, eps_s_dot, min_shear_rate: float = 0.0) -> np.ndarray:

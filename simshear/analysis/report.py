@@ -42,7 +42,12 @@ from typing import Any
 import numpy as np
 
 from simshear.analysis import dilatancy as dil
+from simshear.analysis.boundary import BOTTOM, boundary_strain_increments, boundary_stress
+from simshear.analysis.claims import paper_claims
+from simshear.analysis.elastic import elastic_increments, voigt_moduli
 from simshear.analysis.fabric import FabricResult, analyse_fabric
+from simshear.analysis.initial_state import initial_state
+from simshear.analysis.peaks import find_peaks
 from simshear.analysis.stress_fabric import stress_ratio_eq14, stress_ratio_eq16, stress_ratio_vector
 from simshear.analysis.tensors import (
     major_direction,
@@ -98,6 +103,8 @@ _DEG_COLUMNS = {
     "phi_mobilised",
 }
 _DEG_COLUMNS |= {f"{c}{s}" for c in ("theta_a", "theta_n", "theta_t") for s in ("", "_tensor")}
+_DEG_COLUMNS |= {"theta_sigma_walls"} | {f"theta_eps_{r}_{k}" for r in ("circle", "boundary")
+                                         for k in ("total", "plastic")}  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -416,8 +423,9 @@ def series_table(
     cols: dict[str, np.ndarray] = {"time": t, "step": obs["step"].astype(float)}
     cols["shear_strain"] = gamma
     cols["volumetric_strain"] = eps_v
-    d_eps_s = np.hypot(np.diff(gamma), np.diff(eps_v))
-    eps_s = np.concatenate([[0.0], np.cumsum(d_eps_s)]) if T else np.zeros(0)
+    # the walls' strain increments: eps_s is Eq (17)'s measure, sqrt(d gamma^2 + d eps_v^2) summed
+    d_boundary = boundary_strain_increments(gamma, eps_v)
+    eps_s = dil.strain_path(d_boundary)[1] if T else np.zeros(0)
     cols["shear_strain_eps_s"] = eps_s
     cols["p"] = mean_stress(sigma)
     qp = stress_ratio(sigma)
@@ -425,23 +433,49 @@ def series_table(
     cols["stress_ratio"] = qp
     cols["sin_phi"] = qp
     cols["phi_mobilised"] = mobilised_friction_angle(sigma)
+    cols["sigma_xx_circle"] = sigma[:, 0, 0]
+    cols["sigma_yy_circle"] = sigma[:, 1, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cols["k0_circle"] = sigma[:, 0, 0] / sigma[:, 1, 1]
     if "top_normal_stress" in obs and "top_shear_stress" in obs:
         with np.errstate(divide="ignore", invalid="ignore"):
             cols["boundary_stress_ratio"] = obs["top_shear_stress"] / obs["top_normal_stress"]
     else:
         cols["boundary_stress_ratio"] = np.full(T, np.nan)
+    # the specimen's stress from the wall forces (the "boundary" region, simshear.analysis.boundary)
+    sigma_w = None
+    if "wall_force" in obs and "height" in obs and obs["wall_force"].shape[1:] == (4, 2):
+        width_m = float(run.config.specimen.width)
+        sigma_w = boundary_stress(
+            obs["wall_force"].astype(float), obs["height"].astype(float), width_m, obs.get("side_wall_angle")
+        )
+        cols["sigma_xx_walls"] = sigma_w[:, 0, 0]
+        cols["sigma_yy_walls"] = sigma_w[:, 1, 1]
+        cols["sigma_yy_bottom"] = -obs["wall_force"][:, BOTTOM, 1].astype(float) / width_m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cols["k0_walls"] = sigma_w[:, 0, 0] / sigma_w[:, 1, 1]
+        cols["stress_ratio_walls"] = stress_ratio(sigma_w)
+        cols["theta_sigma_walls"] = major_direction(sigma_w)
+    else:
+        for c in ("sigma_xx_walls", "sigma_yy_walls", "sigma_yy_bottom", "k0_walls", "stress_ratio_walls",
+                  "theta_sigma_walls"):  # fmt: skip
+            cols[c] = np.full(T, np.nan)
+        notes.append("no wall_force series: the walls' stress (K0, boundary region) is not available")
     ts = major_direction(sigma)
     cols["theta_sigma"] = ts
     cols["theta_strain_rate"] = major_direction(rate)
     width = derivative_window(eps_s)
     meta["derivative_window_eps_s"] = width
-    te = major_direction(_window_mean(eps_s, rate, width)) if T else np.zeros(0)
+    # the circle's strain increments: its least-squares strain rate integrated over time (trapezoid)
+    d_circle = 0.5 * (rate[1:] + rate[:-1]) * np.diff(t)[:, None, None] if T else np.zeros((0, 2, 2))
+    eps_v_c, eps_s_c = dil.strain_path(d_circle) if T else (np.zeros(0), np.zeros(0))
+    cols["eps_v_circle_total"], cols["eps_s_circle_total"] = eps_v_c, eps_s_c
+    te = _window_direction(eps_s_c, d_circle, derivative_window(eps_s_c)) if T else np.zeros(0)
     cols["theta_strain_rate_window"] = te
     if "boundary_strain_rate" in obs:
         cols["theta_boundary_strain_rate"] = major_direction(obs["boundary_strain_rate"].astype(float))
     else:
         cols["theta_boundary_strain_rate"] = np.full(T, np.nan)
-    cols["non_coaxiality"] = non_coaxiality(ts, te)
 
     # ---- fabric
     key = f"fabric_{region}"
@@ -491,59 +525,42 @@ def series_table(
     cols["qp_eq16"] = stress_ratio_eq16(cols["a"], cols["a_n"], cols["a_t"])
     cols["qp_vector"] = stress_ratio_vector(*A)[0]
 
-    # ---- stress-dilatancy (Eqs 21, 22)
+    # ---- stress-dilatancy (Eqs 21, 22), for each region and for total and plastic strains
     skip = min(0.01, 0.2 * float(np.nanmax(gamma))) if T else 0.0
     meta["dilatancy_compare_from_gamma"] = skip
-    if T >= 5 and np.nanmax(eps_s) > 0:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            sd = dil.stress_dilatancy(eps_s, eps_v, qp, ts, te, width=width, order=2, mask=gamma >= skip)
-        for w in caught:
-            notes.append(str(w.message))
-        cols["dilatancy_rate"] = sd.rate
-        cols["dilatancy_rate_stderr"] = sd.rate_stderr
-        cols["dilatancy_eq21"] = sd.eq21
-        cols["dilatancy_eq22"] = sd.eq22
-        crit = sd.critical
-        how = (
-            f"mean q/p over the {crit.n_samples} records with |d eps_v/d eps_s| <= 0.05 in the last 20% of eps_s "
-            f"(from {crit.strain_from:.4g})"
-            if crit.method == "rate"
-            else f"critical state NOT reached (fewer than 5 records with |d eps_v/d eps_s| <= 0.05 in the last "
-            f"20% of eps_s): mean q/p over the last 20% (eps_s >= {crit.strain_from:.4g}, {crit.n_samples} records)"
-        )
-        meta["critical"] = {
-            "M": crit.M,
-            "method": crit.method,
-            "reached": crit.reached,
-            "how": how,
-            "spread": crit.spread,
-        }
-        meta["mae_eq21"], meta["mae_eq22"] = sd.mae21, sd.mae22
-        # diagnostic when the run has not reached its critical state: the M that fits each relation best
-        # (the median minimises the mean absolute error), so the SHAPE of Eqs 21 and 22 can be compared
-        use = sd.mask
-        if use.any():
-            cos2 = np.cos(2.0 * (ts - te))
-            m21 = float(np.median(sd.rate[use] + qp[use] * cos2[use]))
-            m22 = float(np.median(sd.rate[use] + qp[use]))
-            meta["best_fit_M"] = {
-                "M_eq21": m21, "mae_eq21": _mae(dil.eq21(m21, qp, ts, te), sd.rate, use),
-                "M_eq22": m22, "mae_eq22": _mae(dil.eq22(m22, qp), sd.rate, use),
-                "comment": "M fitted to the DEM rate (median), a diagnostic only: not the critical state",
-            }  # fmt: skip
+    regions = {"circle": (d_circle, sigma, qp, ts)}
+    if sigma_w is not None:
+        regions["boundary"] = (d_boundary, sigma_w, cols["stress_ratio_walls"], cols["theta_sigma_walls"])
+    moduli = _elastic_moduli(run, obs)
+    meta["elastic_moduli"] = moduli
+    meta["dilatancy"] = {}
+    for region_name, (d_total, sig, ratio, theta_s) in regions.items():
+        for kind in DILATANCY_STRAINS:
+            if kind == "plastic":
+                if not math.isfinite(moduli["K"]):
+                    continue
+                d = d_total - elastic_increments(sig, moduli["K"], moduli["G"]) if T else d_total
+            else:
+                d = d_total
+            v = f"{region_name}_{kind}"
+            res = _dilatancy_variant(cols, gamma, skip, d, ratio, theta_s, region_name, kind, notes)
+            meta["dilatancy"][v] = res
+    default = meta["dilatancy"].get(DILATANCY_DEFAULT)
+    meta["dilatancy_default"] = DILATANCY_DEFAULT if default is not None else None
+    if default is not None:
+        for c in ("dilatancy_rate", "dilatancy_rate_stderr", "dilatancy_eq21", "dilatancy_eq22"):
+            cols[c] = cols[f"{c}_{DILATANCY_DEFAULT}"]
+        meta["critical"] = default["critical"]
+        meta["mae_eq21"], meta["mae_eq22"] = default["mae_eq21"], default["mae_eq22"]
+        meta["best_fit_M"] = default.get("best_fit_M")
+        meta["derivative_window_eps_s"] = default["window_eps_s"]
     else:
         for c in ("dilatancy_rate", "dilatancy_rate_stderr", "dilatancy_eq21", "dilatancy_eq22"):
             cols[c] = np.full(T, np.nan)
-        meta["critical"] = {
-            "M": math.nan,
-            "method": "none",
-            "reached": None,
-            "how": "too few records",
-            "spread": math.nan,
-        }
+        meta["critical"] = {"M": math.nan, "method": "none", "reached": None, "how": "too few records",
+                            "spread": math.nan}  # fmt: skip
         meta["mae_eq21"] = meta["mae_eq22"] = math.nan
-        notes.append("too few records (or no shear) for a dilatancy rate")
+    cols["non_coaxiality"] = non_coaxiality(ts, te)
 
     for c in (
         "coordination_number",
@@ -560,6 +577,128 @@ def series_table(
                 bw != 0, obs["energy_error"] / np.where(bw != 0, bw, 1), np.nan
             )
     return SeriesTable(cols, meta, notes)
+
+
+# Stress-dilatancy variants: each region's strains with the same region's stress and strain direction.
+DILATANCY_REGIONS = ("circle", "boundary")
+DILATANCY_STRAINS = ("total", "plastic")
+DILATANCY_DEFAULT = "circle_plastic"  # the paper's: measurement circle, plastic strains
+DILATANCY_M_GRID = np.round(np.arange(0.0, 0.8001, 0.01), 2)  # M values of the MAE-against-M scan
+_DILATANCY_SOURCES = {
+    "circle": "circle: strain increments from the circle's least-squares strain rate of the particle "
+    "velocities integrated over time (trapezoid); q/p, theta_sigma of the circle stress; theta_eps of "
+    "the same increments summed over the derivative window",
+    "boundary": "boundary: strain increments from the walls (d gamma, d eps_v from the height); q/p, "
+    "theta_sigma of the walls' stress tensor (side walls' horizontal stress, top wall's vertical and "
+    "shear stress, simshear.analysis.boundary): tau/sigma alone is a ratio on one plane, not q/p, and "
+    "Eq 21 needs q/p and theta_sigma of the same region as the strains; theta_eps of the walls' "
+    "increments summed over the derivative window",
+    "total": "total strains",
+    "plastic": "plastic strains: total minus the elastic increments from the measured stress increments "
+    "of the same region and the affine (Voigt) isotropic moduli at gamma = 0 (simshear.analysis.elastic; "
+    "a lower bound of the elastic part)",
+}
+
+
+def _window_direction(x: np.ndarray, d: np.ndarray, width: float) -> np.ndarray:
+    """Major direction (T,) [rad] of the sum of the increments d (T-1, 2, 2) whose interval midpoints
+    (in x (T,), non-decreasing) lie within width/2 of each record (the nearest interval if none)."""
+    T = x.size
+    if T < 2:
+        return np.full(T, np.nan)
+    xm = 0.5 * (x[1:] + x[:-1])
+    c = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(d, axis=0)])
+    lo = np.searchsorted(xm, x - 0.5 * width, side="left")
+    hi = np.searchsorted(xm, x + 0.5 * width, side="right")
+    near = np.clip(np.searchsorted(xm, x), 0, xm.size - 1)
+    empty = hi <= lo
+    lo = np.where(empty, near, lo)
+    hi = np.where(empty, near + 1, hi)
+    return major_direction(c[hi] - c[lo])
+
+
+def _elastic_moduli(run: Run, obs: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The affine isotropic moduli (simshear.analysis.elastic.voigt_moduli) at the first record."""
+    try:
+        stiff = run.config.material.contact_stiffness()
+        z = float(obs["coordination_number"][0])
+        e = float(obs["void_ratio"][0])
+        K, G = voigt_moduli(stiff["kn_pp"], stiff["ks_pp"], z, 1.0 / (1.0 + e))
+    except Exception as exc:  # noqa: BLE001 - an old config or no record: plastic strains not available
+        return {"K": math.nan, "G": math.nan, "comment": f"not computed: {exc}"}
+    return {
+        "K": K, "G": G, "kn": stiff["kn_pp"], "kt": stiff["ks_pp"], "coordination_number": z,
+        "solid_fraction": 1.0 / (1.0 + e),
+        "formula": "K = z phi kn / (2 pi), G = z phi (kn + kt) / (4 pi) (affine, isotropic; at gamma = 0)",
+    }  # fmt: skip
+
+
+def _dilatancy_variant(cols, gamma, skip, d, ratio, theta_s, region, kind, notes) -> dict[str, Any]:
+    """Eqs 21, 22 against the DEM rate for one region's increments d (T-1, 2, 2) with that region's q/p
+    and theta_sigma (T,); writes the variant's columns into ``cols`` and returns its summary."""
+    v = f"{region}_{kind}"
+    T = gamma.size
+    eps_v, eps_s = dil.strain_path(d) if T else (np.zeros(0), np.zeros(0))
+    if v != "boundary_total":  # that one is volumetric_strain and shear_strain_eps_s
+        cols[f"eps_v_{v}"], cols[f"eps_s_{v}"] = eps_v, eps_s
+    w = derivative_window(eps_s)
+    te = _window_direction(eps_s, d, w)
+    cols[f"theta_eps_{v}"] = te
+    out: dict[str, Any] = {
+        "region": region, "strains": kind,
+        "how": f"{_DILATANCY_SOURCES[region]}; {_DILATANCY_SOURCES[kind]}",
+        "window_eps_s": w, "compared_from_gamma": skip,
+    }  # fmt: skip
+    if not (T >= 5 and np.nanmax(eps_s) > 0):
+        for c in ("dilatancy_rate", "dilatancy_rate_stderr", "dilatancy_eq21", "dilatancy_eq22"):
+            cols[f"{c}_{v}"] = np.full(T, np.nan)
+        out.update(mae_eq21=math.nan, mae_eq22=math.nan, critical={"M": math.nan, "method": "none",
+                   "reached": None, "how": "too few records", "spread": math.nan})  # fmt: skip
+        notes.append(f"dilatancy {v}: too few records (or no shear) for a dilatancy rate")
+        return out
+    use_mask = gamma >= skip
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sd = dil.stress_dilatancy(eps_s, eps_v, ratio, theta_s, te, width=w, order=2, mask=use_mask)
+    for wmsg in caught:
+        notes.append(f"dilatancy {v}: {wmsg.message}")
+    cols[f"dilatancy_rate_{v}"] = sd.rate
+    cols[f"dilatancy_rate_stderr_{v}"] = sd.rate_stderr
+    cols[f"dilatancy_eq21_{v}"] = sd.eq21
+    cols[f"dilatancy_eq22_{v}"] = sd.eq22
+    crit = sd.critical
+    how = (
+        f"mean q/p over the {crit.n_samples} records with |d eps_v/d eps_s| <= 0.05 in the last 20% of eps_s "
+        f"(from {crit.strain_from:.4g})"
+        if crit.method == "rate"
+        else f"critical state NOT reached (fewer than 5 records with |d eps_v/d eps_s| <= 0.05 in the last "
+        f"20% of eps_s): mean q/p over the last 20% (eps_s >= {crit.strain_from:.4g}, {crit.n_samples} records)"
+    )
+    out["critical"] = {"M": crit.M, "method": crit.method, "reached": crit.reached, "how": how,
+                       "spread": crit.spread}  # fmt: skip
+    out["mae_eq21"], out["mae_eq22"] = sd.mae21, sd.mae22
+    use = sd.mask
+    out["mean_eq21_minus_eq22"] = float(np.mean((sd.eq21 - sd.eq22)[use])) if use.any() else math.nan
+    out["mean_dilatancy_rate"] = float(np.mean(sd.rate[use])) if use.any() else math.nan
+    if use.any():
+        # the M that fits each relation best (the median minimises the mean absolute error): a diagnostic
+        # of the SHAPE of Eqs 21 and 22 when the critical state is not reached
+        cos2 = np.cos(2.0 * (theta_s - te))
+        m21 = float(np.median(sd.rate[use] + ratio[use] * cos2[use]))
+        m22 = float(np.median(sd.rate[use] + ratio[use]))
+        out["best_fit_M"] = {
+            "M_eq21": m21, "mae_eq21": _mae(dil.eq21(m21, ratio, theta_s, te), sd.rate, use),
+            "M_eq22": m22, "mae_eq22": _mae(dil.eq22(m22, ratio), sd.rate, use),
+            "comment": "M fitted to the DEM rate (median), a diagnostic only: not the critical state",
+        }  # fmt: skip
+        r, q, c2 = sd.rate[use], ratio[use], cos2[use]
+        Ms = DILATANCY_M_GRID[:, None]
+        out["mae_vs_M"] = {
+            "M": DILATANCY_M_GRID.tolist(),
+            "eq21": np.mean(np.abs(Ms - q * c2 - r), axis=1).tolist(),
+            "eq22": np.mean(np.abs(Ms - q - r), axis=1).tolist(),
+        }
+    return out
 
 
 def _fabric_cols_from(frames, run, obs):
@@ -681,7 +820,8 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
     m = table.meta
     qp, gamma = c["stress_ratio"], c["shear_strain"]
     T = table.n_rows
-    kpk = int(np.nanargmax(qp)) if T and np.isfinite(qp).any() else None
+    pk = find_peaks(gamma, qp)
+    pkb = find_peaks(gamma, c["boundary_stress_ratio"])
     rate = c["dilatancy_rate"]
     fin_rate = np.isfinite(rate) & (gamma >= m["dilatancy_compare_from_gamma"])
     out: dict[str, Any] = {
@@ -692,9 +832,25 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
             for k in ("state", "complete", "message", "records", "stopped_at_strain", "target_strain", "text")
         },
         "records": T,
-        "peak_stress_ratio": float(qp[kpk]) if kpk is not None else math.nan,
-        "shear_strain_at_peak": float(gamma[kpk]) if kpk is not None else math.nan,
-        "peak_boundary_stress_ratio": float(np.nanmax(c["boundary_stress_ratio"])) if T else math.nan,
+        "initial_state": initial_state(c),
+        # the first peak (smoothed, softening after it) and the global maximum are different numbers:
+        # the dense circle q/p can rise again late above its first peak (simshear.analysis.peaks)
+        "first_peak_stress_ratio": pk.first_y,
+        "shear_strain_at_first_peak": pk.first_x,
+        "max_stress_ratio": pk.max_y,
+        "shear_strain_at_max_stress_ratio": pk.max_x,
+        "first_peak_boundary_stress_ratio": pkb.first_y,
+        "shear_strain_at_first_peak_boundary": pkb.first_x,
+        "max_boundary_stress_ratio": pkb.max_y,
+        "shear_strain_at_max_boundary_stress_ratio": pkb.max_x,
+        "peaks": {
+            "stress_ratio": pk.as_dict(),
+            "boundary_stress_ratio": pkb.as_dict(),
+            "how": "first peak: first local maximum of a local-quadratic smooth (window in gamma) after "
+            "which the smooth falls by max(3 x noise sigma, 5% of the maximum) before exceeding it again; "
+            "first_y is the smoothed value, first_y_raw the record's; max: the raw global maximum "
+            "(simshear.analysis.peaks)",
+        },
         "final_stress_ratio": float(qp[-1]) if T else math.nan,
         "final_volumetric_strain": float(c["volumetric_strain"][-1]) if T else math.nan,
         "critical_stress_ratio": m["critical"]["M"],
@@ -715,6 +871,14 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
         "mae_eq21": m["mae_eq21"],
         "mae_eq22": m["mae_eq22"],
         "best_fit_M": m.get("best_fit_M"),
+        "dilatancy": {
+            "default": m.get("dilatancy_default"),
+            "comment": "mae_eq21, mae_eq22, critical_state, best_fit_M and the dilatancy_* columns without "
+            "suffix are the default variant's; each variant uses one region's strains, stress and "
+            "strain direction (no mixing)",
+            "elastic_moduli": m.get("elastic_moduli"),
+            "variants": m.get("dilatancy", {}),
+        },
         "dilatancy_window_eps_s": m["derivative_window_eps_s"],
         "dilatancy_compared_from_gamma": m["dilatancy_compare_from_gamma"],
         "mean_non_coaxiality_deg": float(
@@ -732,18 +896,22 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
         "sources": {
             "stress_ratio": "q/p of the PFC measurement-circle stress (porosity-corrected), sin(phi) = q/p",
             "boundary_stress_ratio": "tau/sigma on the top wall",
-            "strains": "TOTAL strains (elastic part small: kn/p ~ 770, not removed): eps_v from the height "
-            "(compression +), eps_s accumulated as sqrt(d gamma^2 + d eps_v^2)",
-            "dilatancy_rate": f"local quadratic regression of eps_v on eps_s in a window of "
-            f"{m['derivative_window_eps_s']:.4g} (simshear.analysis.dilatancy.local_derivative)",
+            "strains": "volumetric_strain, shear_strain_eps_s: TOTAL strains of the walls, eps_v from the "
+            "height (compression +), eps_s accumulated as sqrt(d gamma^2 + d eps_v^2); the stress-dilatancy "
+            f"variants (dilatancy.variants) use their own region's total or plastic strains; default "
+            f"{m.get('dilatancy_default')}",
+            "dilatancy_rate": f"local quadratic regression of eps_v on eps_s of the default variant in a "
+            f"window of {m['derivative_window_eps_s']:.4g} (simshear.analysis.dilatancy.local_derivative)",
             "theta_strain_rate": "major direction of the circle strain rate (least squares on particle "
-            "velocities); Eq 21 uses the tensor averaged over the same eps_s window",
+            "velocities); theta_strain_rate_window: of the circle's strain increments summed over the "
+            "derivative window (used in Fig 5 and for the circle variants of Eq 21)",
             "qp_eq14_eq16": f"fabric {m['estimator']} estimator, region {m['region']}; {m['fabric_source']}",
             "mae": "mean absolute error against the measured value over the records where both are finite; "
             f"Eqs 21, 22 only for gamma >= {m['dilatancy_compare_from_gamma']:.3g} (skips the elastic start)",
         },
         "notes": list(table.notes),
     }
+    out["claims"] = paper_claims(c, out)
     if "energy_error_relative" in c and T:
         out["energy_balance_error_relative"] = float(c["energy_error_relative"][-1])
         out["energy_balance_note"] = "energy_error / energy_boundary_work at the last record (shear stage)"
@@ -879,9 +1047,11 @@ class AnalysisResult:
             if ra.table is None:
                 out.extend(ra.notes)
                 continue
+            out.extend(_initial_state_lines(s["initial_state"]))
+            out.extend(_peak_lines(s["peaks"]))
             out.append(
-                f"  peak q/p = {s['peak_stress_ratio']:.3f} at gamma = {s['shear_strain_at_peak']:.4f}; "
-                f"final q/p = {s['final_stress_ratio']:.3f}, eps_v = {s['final_volumetric_strain']:.4g} (compression +)"
+                f"  final q/p = {s['final_stress_ratio']:.3f}, eps_v = {s['final_volumetric_strain']:.4g} "
+                "(compression +)"
             )
             if "fabric" in self.parts or "qp" in self.parts:
                 out.append(
@@ -901,19 +1071,7 @@ class AnalysisResult:
                     f"(mean error {s['mean_error_eq14']:+.4f} / {s['mean_error_eq16']:+.4f})"
                 )
             if "dilatancy" in self.parts:
-                cs = s["critical_state"]
-                out.append(f"  M = {cs['M']:.3f}: {cs['how']}")
-                out.append(
-                    f"  dilatancy (total strains, window {s['dilatancy_window_eps_s']:.3g} in eps_s): "
-                    f"MAE Eq 21 = {s['mae_eq21']:.4f}, Eq 22 = {s['mae_eq22']:.4f} "
-                    f"(gamma >= {s['dilatancy_compared_from_gamma']:.3g}); max dilatancy rate {s['max_dilatancy_rate']:.3f}"
-                )
-                bf = s.get("best_fit_M")
-                if bf and not cs.get("reached"):
-                    out.append(
-                        f"  (diagnostic, M fitted to the DEM rate: Eq 21 M = {bf['M_eq21']:.3f} MAE {bf['mae_eq21']:.4f}; "
-                        f"Eq 22 M = {bf['M_eq22']:.3f} MAE {bf['mae_eq22']:.4f})"
-                    )
+                out.extend(_dilatancy_lines(s))
             inn = s.get("inertial_number", {})
             if inn.get("I") is not None and math.isfinite(inn.get("I", math.nan)):
                 out.append(
@@ -928,6 +1086,62 @@ class AnalysisResult:
                 out.append(f"  note: {n}")
         out.append(f"wrote {len(self.files)} files to {self.out}")
         return out
+
+
+def _fmt(x, spec: str) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def _initial_state_lines(st: dict[str, Any]) -> list[str]:
+    """The gamma = 0 state, two lines."""
+    return [
+        f"  at gamma = {_fmt(st['shear_strain'], '.3g')}: e = {_fmt(st['void_ratio'], '.4f')}, "
+        f"K0 = sigma_xx/sigma_yy {_fmt(st['k0_circle'], '.3f')} (circle), {_fmt(st['k0_walls'], '.3f')} (walls); "
+        f"q/p = {_fmt(st['stress_ratio'], '.3f')} @ {_fmt(st['theta_sigma_deg'], '.1f')} deg",
+        f"    fabric a = {_fmt(st['a'], '.3f')} @ {_fmt(st['theta_a_deg'], '.1f')} deg, "
+        f"a_n = {_fmt(st['a_n'], '.3f')} @ {_fmt(st['theta_n_deg'], '.1f')} deg, "
+        f"coordination number {_fmt(st['coordination_number'], '.2f')}",
+    ]
+
+
+def _peak_lines(peaks: dict[str, Any]) -> list[str]:
+    out = []
+    for key, name in (("stress_ratio", "q/p (circle)"), ("boundary_stress_ratio", "tau/sigma (top wall)")):
+        p = peaks[key]
+        first = (
+            f"first peak {_fmt(p['first_y'], '.3f')} at gamma = {_fmt(p['first_x'], '.4f')}"
+            if p["found"]
+            else "no first peak (no softening by 5% after a maximum)"
+        )
+        out.append(
+            f"  {name}: {first}; maximum {_fmt(p['max_y'], '.3f')} at gamma = {_fmt(p['max_x'], '.4f')}"
+        )
+    return out
+
+
+def _dilatancy_lines(s: dict[str, Any]) -> list[str]:
+    """Eqs 21/22 per variant, the default first."""
+    d = s["dilatancy"]
+    out = []
+    cs = s["critical_state"]
+    out.append(f"  M = {_fmt(cs['M'], '.3f')} ({d['default']}): {cs['how']}")
+    order = [d["default"]] + [v for v in d["variants"] if v != d["default"]]
+    for v in order:
+        r = d["variants"].get(v)
+        if r is None:
+            continue
+        bf = r.get("best_fit_M") or {}
+        out.append(
+            f"  dilatancy {v}{' (default)' if v == d['default'] else ''}: M = {_fmt(r['critical']['M'], '.3f')}, "
+            f"MAE Eq 21 = {_fmt(r['mae_eq21'], '.4f')}, Eq 22 = {_fmt(r['mae_eq22'], '.4f')}; "
+            f"best-fit M {_fmt(bf.get('M_eq21'), '.3f')} / {_fmt(bf.get('M_eq22'), '.3f')} "
+            f"(MAE {_fmt(bf.get('mae_eq21'), '.4f')} / {_fmt(bf.get('mae_eq22'), '.4f')})"
+        )
+    out.append(
+        f"    (gamma >= {s['dilatancy_compared_from_gamma']:.3g}; max dilatancy rate {_fmt(s['max_dilatancy_rate'], '.3f')}; "
+        "plastic = total - elastic from the affine isotropic moduli)"
+    )
+    return out
 
 
 def _unique_labels(labels: list[str]) -> list[str]:
