@@ -88,15 +88,16 @@ def paper_claims(columns: Mapping[str, np.ndarray], summary: Mapping[str, Any]) 
     lag = _mean_deg(non_coaxiality(columns["theta_sigma"], columns["theta_a"]), sel)
     out["fabric_lags_stress"] = _claim(
         (lag > 0) if math.isfinite(lag) else None, lag,
-        f"mean(theta_sigma - theta_a) > 0 over 0 < gamma <= {upper:.3g} "
-        + ("(the first peak of q/p)" if fp.get("found") else "(no first peak: up to 0.09)"),
+        "mean(theta_sigma - theta_a) [deg] > 0 over 0 < gamma <= the first peak of the circle q/p "
+        f"(<= {FABRIC_LAG_FALLBACK} without one)",
     )  # fmt: skip
+    out["fabric_lags_stress"]["upper_strain"] = float(upper)
     sel = (gamma > 0) & (gamma <= EARLY_STRAIN)
     lag = _mean_deg(non_coaxiality(columns["theta_strain_rate_window"], columns["theta_sigma"]), sel)
     out["stress_lags_strain_rate"] = _claim(
         (lag > 0) if math.isfinite(lag) else None,
         lag,
-        f"mean(theta_strain_rate - theta_sigma) > 0 over 0 < gamma <= {EARLY_STRAIN:g} (circle)",
+        f"mean(theta_strain_rate - theta_sigma) [deg] > 0 over 0 < gamma <= {EARLY_STRAIN:g} (circle)",
     )
     ev = np.asarray(columns["volumetric_strain"], float)
     fin = ev[-1] if ev.size else math.nan

@@ -21,6 +21,8 @@ from matplotlib.figure import Figure  # noqa: E402
 from simshear.analysis.fabric import fourier_E, fourier_fn, fourier_ft  # noqa: E402
 
 __all__ = [
+    "fig_bands",
+    "fig_error_vs_M",
     "fig_anisotropy",
     "fig_anisotropy_directions",
     "fig_principal_directions",
@@ -228,4 +230,56 @@ def fig_stress_dilatancy(stress_ratio, rate_dem, rate_eq21, rate_eq22) -> Figure
         ax.set_xlabel(r"stress ratio $q/p$ (-)")
         ax.set_ylabel(r"$d\varepsilon_v/d\varepsilon_s$ (-), dilation $<0$")
         ax.legend(frameon=False)
+        return fig
+
+
+def fig_bands(
+    x, panels, xlabel: str = r"shear strain $\gamma$ (-)", vspan=None, width: float = 3.4
+) -> Figure:
+    """Ensemble means with a band (mean +- standard error) over a common x (G,), one axes per panel.
+
+    panels: list of (curves, ylabel, hline) with curves a list of (mean (G,), se (G,), label, style);
+    vspan: optional (lo, hi, label) shaded in every panel (e.g. the mean first-peak strain +- se).
+    """
+    x = np.asarray(x, float)
+    with plt.rc_context(_STYLE):
+        fig = Figure(figsize=(width, 0.4 + 2.2 * len(panels)))
+        axes = np.atleast_1d(fig.subplots(len(panels), 1, sharex=True))
+        for ax, (curves, ylabel, hline) in zip(axes, panels, strict=True):
+            for mean, se, label, style in curves:
+                m = np.asarray(mean, float)
+                e = np.nan_to_num(np.asarray(se, float))
+                (ln,) = ax.plot(x, m, style, label=label, ms=2)
+                ax.fill_between(x, m - e, m + e, color=ln.get_color(), alpha=0.25, lw=0)
+            if hline is not None:
+                ax.axhline(hline, color="0.6", lw=0.6)
+            if vspan is not None and all(np.isfinite(vspan[:2])):
+                ax.axvspan(vspan[0], vspan[1], color="0.85", lw=0, zorder=0, label=vspan[2])
+            ax.set_ylabel(ylabel)
+            ax.legend(frameon=False, fontsize=6)
+        axes[-1].set_xlabel(xlabel)
+        fig.align_ylabels()
+        return fig
+
+
+def fig_error_vs_M(M, curves, M_used=None) -> Figure:
+    """Mean absolute error of Eqs 21 and 22 against the DEM dilatancy rate as a function of M.
+
+    M (K,); curves: list of (mae (K,), se (K,) or None, label, style); M_used: optional list of M
+    values marked as dotted vertical lines (e.g. the critical-state estimates; name them in the labels).
+    """
+    with plt.rc_context(_STYLE):
+        fig = Figure(figsize=(3.6, 2.8))
+        ax = fig.subplots()
+        for mae, se, label, style in curves:
+            (ln,) = ax.plot(M, mae, style, label=label, ms=2)
+            if se is not None:
+                m, e = np.asarray(mae, float), np.nan_to_num(np.asarray(se, float))
+                ax.fill_between(M, m - e, m + e, color=ln.get_color(), alpha=0.25, lw=0)
+        for m in M_used or []:
+            if np.isfinite(m):
+                ax.axvline(m, color="0.5", lw=0.6, ls=":")
+        ax.set_xlabel("critical stress ratio $M$ (-)")
+        ax.set_ylabel(r"MAE of $d\varepsilon_v/d\varepsilon_s$ (-)")
+        ax.legend(frameon=False, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         return fig

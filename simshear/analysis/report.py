@@ -45,6 +45,7 @@ from simshear.analysis import dilatancy as dil
 from simshear.analysis.boundary import BOTTOM, boundary_strain_increments, boundary_stress
 from simshear.analysis.claims import paper_claims
 from simshear.analysis.elastic import elastic_increments, voigt_moduli
+from simshear.analysis.ensemble import Ensemble, ensemble_statistics, group_realisations, write_ensemble
 from simshear.analysis.fabric import FabricResult, analyse_fabric
 from simshear.analysis.initial_state import initial_state
 from simshear.analysis.peaks import find_peaks
@@ -1037,6 +1038,8 @@ class AnalysisResult:
     out: Path
     files: list[Path]
     parts: tuple[str, ...]
+    ensembles: list[tuple[str, Ensemble]] = field(default_factory=list)  # (label, statistics) per group
+    notes: list[str] = field(default_factory=list)  # why runs were not averaged
 
     def lines(self) -> list[str]:
         """A short human summary, one line per fact."""
@@ -1084,6 +1087,10 @@ class AnalysisResult:
                 )
             for n in ra.notes:
                 out.append(f"  note: {n}")
+        for label, ens in self.ensembles:
+            out.extend(_ensemble_lines(label, ens))
+        for n in self.notes:
+            out.append(f"note: {n}")
         out.append(f"wrote {len(self.files)} files to {self.out}")
         return out
 
@@ -1198,19 +1205,28 @@ def analyze_runs(
         ra.summary["output"] = str(d)
         files.extend(ra.files)
     files.extend(write_figures(analyses, out, opts["formats"], parts))
+    ensembles, ens_notes = realisation_ensembles(analyses)
+    for label, ens in ensembles:
+        d = out if len(ensembles) == 1 else out / f"ensemble_{label}"
+        files.extend(write_ensemble(ens, d))
+        files.extend(
+            write_ensemble_figures(ens, d / "ensemble" if len(ensembles) == 1 else d, opts["formats"], parts)
+        )
     if several:
         p = out / "summary.json"
-        p.write_text(
-            json.dumps(
-                _finite(
-                    {
-                        "runs": {ra.label: ra.summary for ra in analyses},
-                        "layout": "per-run files in <label>/, overlaid Figs 4, 10, 12, 13 here",
-                    }
-                ),
-                indent=2,
-            )
-        )
+        doc: dict[str, Any] = {
+            "runs": {ra.label: ra.summary for ra in analyses},
+            "layout": "per-run files in <label>/, overlaid Figs 4, 10, 12, 13 here; realisations of one "
+            "setting: ensemble.json, ensemble.csv, ensemble_curves.csv and ensemble/ (figures with bands) "
+            "here, or ensemble_<label>/ per group when the runs are several settings",
+        }
+        if len(ensembles) == 1:
+            doc["ensemble"] = ensembles[0][1].as_dict()
+        elif ensembles:
+            doc["ensembles"] = {label: ens.as_dict() for label, ens in ensembles}
+        if ens_notes:
+            doc["ensemble_notes"] = ens_notes
+        p.write_text(json.dumps(_finite(doc), indent=2))
         files.append(p)
         for ra in analyses:
             q = out / ra.label / "summary.json"
@@ -1220,7 +1236,178 @@ def analyze_runs(
         p = out / "summary.json"
         p.write_text(json.dumps(_finite(analyses[0].summary), indent=2))
         files.append(p)
-    return AnalysisResult(analyses, out, files, tuple(parts))
+    return AnalysisResult(analyses, out, files, tuple(parts), ensembles, ens_notes)
+
+
+# ---------------------------------------------------------------------------------------------
+# Realisations
+
+
+def realisation_ensembles(analyses: Sequence[RunAnalysis]) -> tuple[list[tuple[str, Ensemble]], list[str]]:
+    """Group complete simple-shear runs into realisations of one setting (resolved configs equal but for
+    seed and name, :func:`simshear.analysis.ensemble.group_realisations`) and compute the statistics of
+    each group of two or more (:func:`simshear.analysis.ensemble.ensemble_statistics`). Returns
+    ([(group label, Ensemble)], notes saying which runs were left out and why)."""
+    notes: list[str] = []
+    if len(analyses) < 2:
+        return [], notes
+    members, configs = [], []
+    for ra in analyses:
+        if ra.table is None:
+            continue
+        if not ra.status.get("complete"):
+            notes.append(f"{ra.label}: not complete ({ra.status.get('state')}), left out of the ensemble")
+            continue
+        try:
+            configs.append(ra.run.config.model_dump(mode="json"))
+        except Exception as exc:  # noqa: BLE001 - an older config schema cannot be compared
+            notes.append(f"{ra.label}: config not comparable ({exc}), left out of the ensemble")
+            continue
+        members.append(ra)
+    if len(members) < 2:
+        return [], notes
+    groups, diff_notes = group_realisations(configs)
+    label_of = lambda k: members[k].label  # noqa: E731
+    notes.extend(
+        n.replace(f"runs {g}", "runs " + ", ".join(label_of(k) for k in g), 1)
+        for n, g in zip(diff_notes, groups[1:], strict=True)
+    )
+    out, used = [], set()
+    for g in groups:
+        if len(g) < 2:
+            if len(groups) > 1:
+                notes.append(f"{label_of(g[0])}: no other realisation of its setting, not averaged")
+            continue
+        names = {configs[k].get("name") for k in g}
+        label = str(names.pop()) if len(names) == 1 else f"group{len(out) + 1}"
+        while label in used:
+            label += "+"
+        used.add(label)
+        runs = [members[k] for k in g]
+        ens = ensemble_statistics(
+            [ra.summary for ra in runs], [ra.table.columns for ra in runs], [ra.label for ra in runs]
+        )
+        out.append((label, ens))
+    return out, notes
+
+
+def _pm(st: dict[str, float], spec: str) -> str:
+    m, se = st.get("mean", math.nan), st.get("se", math.nan)
+    if m is None or not math.isfinite(m):
+        return "n/a"
+    return format(m, spec) + (f" +- {format(se, spec)}" if se is not None and math.isfinite(se) else "")
+
+
+def _ensemble_lines(label: str, ens: Ensemble) -> list[str]:
+    """The ensemble section of the printout: mean +- standard error of the main figures, the claims."""
+    S = ens.scalar
+    out = [f"ensemble {label}: {ens.n} realisations ({', '.join(ens.labels)}); mean +- standard error"]
+    out.append(
+        f"  at gamma = 0: e = {_pm(S('initial_state.void_ratio'), '.4f')}, K0 = {_pm(S('initial_state.k0_circle'), '.3f')} "
+        f"(circle), {_pm(S('initial_state.k0_walls'), '.3f')} (walls); q/p = {_pm(S('initial_state.stress_ratio'), '.3f')}; "
+        f"a = {_pm(S('initial_state.a'), '.3f')} @ {_pm(S('initial_state.theta_a_deg'), '.1f')} deg; "
+        f"z = {_pm(S('initial_state.coordination_number'), '.2f')}"
+    )
+    fr = ens.fractions.get("peaks.stress_ratio.found", {}).get("fraction", math.nan)
+    out.append(
+        f"  q/p (circle): first peak {_pm(S('first_peak_stress_ratio'), '.3f')} at gamma = "
+        f"{_pm(S('shear_strain_at_first_peak'), '.4f')} (found in {fr:.0%}); maximum "
+        f"{_pm(S('max_stress_ratio'), '.3f')} at gamma = {_pm(S('shear_strain_at_max_stress_ratio'), '.4f')}"
+    )
+    out.append(
+        f"  tau/sigma (top wall): first peak {_pm(S('first_peak_boundary_stress_ratio'), '.3f')} at gamma = "
+        f"{_pm(S('shear_strain_at_first_peak_boundary'), '.4f')}; maximum {_pm(S('max_boundary_stress_ratio'), '.3f')}"
+    )
+    out.append(
+        f"  final eps_v = {_pm(S('final_volumetric_strain'), '.4g')}; MAE Eq 14 = {_pm(S('mae_eq14'), '.4f')}, "
+        f"Eq 16 = {_pm(S('mae_eq16'), '.4f')}; M = {_pm(S('critical_stress_ratio'), '.3f')}"
+    )
+    variants = sorted({k.split(".")[2] for k in ens.scalars if k.startswith("dilatancy.variants.")})
+    for v in variants:
+        b = f"dilatancy.variants.{v}"
+        out.append(
+            f"  dilatancy {v}: MAE Eq 21 = {_pm(S(b + '.mae_eq21'), '.4f')}, Eq 22 = {_pm(S(b + '.mae_eq22'), '.4f')}; "
+            f"best-fit M {_pm(S(b + '.best_fit_M.M_eq21'), '.3f')} / {_pm(S(b + '.best_fit_M.M_eq22'), '.3f')}"
+        )
+    out.append("  the paper's findings, fraction of realisations in which they hold (mean value +- se):")
+    for name, c in ens.claims.items():
+        val = _pm({"mean": c["value_mean"], "se": c["value_se"]}, ".3g")
+        out.append(f"    {name}: {c['holds_in']}/{c['decided']} ({val}) - {c['definition']}")
+    for n in ens.notes:
+        out.append(f"  note: {n}")
+    return out
+
+
+def write_ensemble_figures(
+    ens: Ensemble, out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
+) -> list[Path]:
+    """Figs 4, 5, 10, 11, 12, 13 of an ensemble: mean curves with a band of +- one standard error on the
+    common strain grid, and the MAE of Eqs 21, 22 against M (fig13b). Returns the paths."""
+    from simshear.analysis import figures as F
+
+    if not ens.grid.size:
+        return []
+    out = Path(out)
+    x, C = ens.grid, ens.curves
+    paths: list[Path] = []
+    n = rf" (mean $\pm$ se, {ens.n} runs)"
+
+    def cv(col, label, style="-", deg=False):
+        if col not in C:
+            return None
+        f = np.degrees if deg else (lambda v: v)
+        return (f(C[col]["mean"]), f(C[col]["se"]), label, style)
+
+    def panel(curves, ylabel, hline=None):
+        return ([c for c in curves if c is not None], ylabel, hline)
+
+    def save(fig, stem):
+        fig.axes[0].set_title(n.strip(), fontsize=7)
+        paths.extend(F.save(fig, out / stem, formats, dpi=FIGURE_DPI))
+
+    pk = ens.scalar("shear_strain_at_first_peak")
+    se = pk["se"] if math.isfinite(pk["se"]) else 0.0
+    span = (pk["mean"] - se, pk["mean"] + se, "first peak of q/p") if math.isfinite(pk["mean"]) else None
+    if "series" in parts:
+        save(F.fig_bands(x, [
+            panel([cv("stress_ratio", "$q/p$ (circle)"), cv("boundary_stress_ratio", r"$\tau/\sigma$ (top wall)", "--")],
+                  r"$q/p$, $\tau/\sigma$ (-)"),
+            panel([cv("volumetric_strain", r"$\varepsilon_v$")], r"$\varepsilon_v$ (-), compression +", 0.0),
+        ], vspan=span), "fig04_stress_strain")  # fmt: skip
+        save(F.fig_bands(x, [panel([cv("theta_sigma", r"$\theta_\sigma$", deg=True),
+                                    cv("theta_strain_rate_window", r"$\theta_{\dot\varepsilon}$", "--", deg=True)],
+                                   "principal direction (deg)")]), "fig05_principal_directions")  # fmt: skip
+    if "fabric" in parts:
+        save(F.fig_bands(x, [panel([cv("a", "$a$"), cv("a_n", "$a_n$", "--"), cv("a_t", "$a_t$", ":")],
+                                   "anisotropy coefficient (-)")]), "fig10_anisotropy")  # fmt: skip
+        save(F.fig_bands(x, [panel([cv("theta_a", r"$\theta_a$", deg=True), cv("theta_n", r"$\theta_n$", "--", deg=True),
+                                    cv("theta_t", r"$\theta_t$", ":", deg=True), cv("theta_sigma", r"$\theta_\sigma$", "k-", deg=True)],
+                                   "principal direction (deg)")]), "fig11_directions")  # fmt: skip
+    if "qp" in parts:
+        save(F.fig_bands(x, [panel([cv("stress_ratio", "DEM"), cv("qp_eq14", "Eq (14)", "--"), cv("qp_eq16", "Eq (16)", ":")],
+                                   r"stress ratio $q/p$ (-)")]), "fig12_stress_fabric")  # fmt: skip
+    if "dilatancy" in parts:
+        save(F.fig_bands(x, [panel([cv("dilatancy_rate", "DEM"), cv("dilatancy_eq21", "Eq (21)", "--"),
+                                    cv("dilatancy_eq22", "Eq (22)", ":")],
+                                   r"$d\varepsilon_v/d\varepsilon_s$ (-), dilation $<0$", 0.0)]),
+             "fig13_stress_dilatancy")  # fmt: skip
+        curves, marks = [], []
+        for k, v in enumerate(
+            sorted({key.split(".")[2] for key in ens.vectors if key.startswith("dilatancy.variants.")})
+        ):
+            b = f"dilatancy.variants.{v}.mae_vs_M"
+            if f"{b}.eq21" not in ens.vectors:
+                continue
+            M = np.asarray(ens.vectors[f"{b}.M"]["mean"])
+            Mc = ens.scalar(f"dilatancy.variants.{v}.critical.M")["mean"]
+            for eq, st in (("eq21", "-"), ("eq22", "--")):
+                vv = ens.vectors[f"{b}.{eq}"]
+                curves.append((vv["mean"], vv["se"], f"{v}: Eq {eq[2:]} (M = {Mc:.3f})", f"C{k}{st}"))
+            marks.append(Mc)
+        if curves:
+            fig = F.fig_error_vs_M(M, curves, marks)
+            save(fig, "fig13b_dilatancy_error_vs_M")
+    return paths
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,352 @@
+"""Statistics over realisations: runs that differ only in their seed (or another realisation of the
+same setting), so that a finding can be told from chaos.
+
+A DEM shear test is chaotic: the peak strain, the peak q/p and the non-coaxiality scatter from seed to
+seed by more than many of the differences the paper discusses. Given the per-run summaries (the dicts
+of :func:`simshear.analysis.report.summarize`) and series tables of R realisations,
+:func:`ensemble_statistics` returns
+
+- ``scalars``: for every numeric leaf of the summaries (dotted keys, e.g. ``initial_state.k0_circle``,
+  ``dilatancy.variants.circle_plastic.mae_eq21``), n, mean, the sample standard deviation sd (ddof = 1)
+  and the standard error of the mean se = sd / sqrt(n), over the runs where it is finite; booleans
+  give the fraction of True;
+- ``vectors``: the same, element by element, for numeric lists of equal length (the MAE against M);
+- ``claims``: for each of the paper's findings (:mod:`simshear.analysis.claims`), the fraction of the
+  realisations in which it holds (over those that can decide it) and mean +- se of its value;
+- ``curves``: ensemble-mean curves with their standard error on a common strain grid (0 to the
+  smallest final strain of the runs, at the median record spacing; each run linearly interpolated
+  over its finite samples, so fabric columns known only at frames are interpolated between frames).
+
+Runs are realisations of one setting when their resolved configs agree with ``seed`` and ``name``
+removed (and the keys of :data:`IGNORED_KEYS`, which change no physics or only the rounding);
+:func:`group_realisations` groups them so that unlike runs are never averaged. Nothing here reads a
+run file: a sweep can call :func:`ensemble_statistics` on summaries and tables it already has.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CURVE_COLUMNS",
+    "IGNORED_KEYS",
+    "Ensemble",
+    "config_differences",
+    "ensemble_curves",
+    "ensemble_statistics",
+    "flatten_summary",
+    "group_realisations",
+    "mean_se",
+    "realisation_key",
+    "write_ensemble",
+]
+
+#: config keys that do not make runs different settings: the label, the seed (what makes a
+#: realisation), the thread count (only the summation order, i.e. another realisation) and the
+#: checkpoint interval (wall-clock bookkeeping)
+IGNORED_KEYS = ("name", "seed", "numerics.threads", "output.checkpoint_interval")
+
+#: series-table columns averaged into ensemble curves (angles in rad, as in the table)
+CURVE_COLUMNS = (
+    "stress_ratio", "boundary_stress_ratio", "volumetric_strain", "theta_sigma", "theta_strain_rate_window",
+    "a", "theta_a", "a_n", "theta_n", "a_t", "theta_t", "qp_eq14", "qp_eq16", "dilatancy_rate",
+    "dilatancy_eq21", "dilatancy_eq22",
+)  # fmt: skip
+
+# summary parts that are not statistics of the run: file names, texts, per-record lists
+_SKIP_PREFIXES = ("claims", "file", "output", "status.text", "status.message", "sources", "notes")
+
+
+def mean_se(values) -> dict[str, float]:
+    """n, mean, sd (ddof = 1) and se = sd / sqrt(n) of the finite values (NaN where undefined: sd and
+    se need n >= 2)."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    mean = float(x.mean()) if n else math.nan
+    sd = float(x.std(ddof=1)) if n >= 2 else math.nan
+    return {"n": n, "mean": mean, "sd": sd, "se": sd / math.sqrt(n) if n >= 2 else math.nan}
+
+
+def flatten_summary(summary: Mapping[str, Any], prefix: str = "") -> tuple[dict, dict, dict]:
+    """(numbers, booleans, vectors) of a summary: dotted key -> float, -> bool, -> list of floats.
+    Lists of dicts are indexed (``at_strains.1.binned.a``); the parts of ``_SKIP_PREFIXES`` are left out."""
+    nums: dict[str, float] = {}
+    bools: dict[str, bool] = {}
+    vecs: dict[str, list[float]] = {}
+
+    def walk(x, key):
+        if key and any(key == p or key.startswith(p + ".") for p in _SKIP_PREFIXES):
+            return
+        if isinstance(x, Mapping):
+            for k, v in x.items():
+                walk(v, f"{key}.{k}" if key else str(k))
+        elif isinstance(x, (bool, np.bool_)):
+            bools[key] = bool(x)
+        elif isinstance(x, (int, float, np.integer, np.floating)):
+            nums[key] = float(x)
+        elif x is None:
+            nums[key] = math.nan  # a JSON null is a NaN number
+        elif isinstance(x, (list, tuple)):
+            if x and all(isinstance(v, Mapping) for v in x):
+                for i, v in enumerate(x):
+                    walk(v, f"{key}.{i}")
+            elif x and all(isinstance(v, (int, float)) and not isinstance(v, bool) or v is None for v in x):
+                vecs[key] = [math.nan if v is None else float(v) for v in x]
+
+    walk(summary, prefix)
+    return nums, bools, vecs
+
+
+def realisation_key(config: Mapping[str, Any], ignored: Sequence[str] = IGNORED_KEYS) -> dict[str, Any]:
+    """The resolved config (a nested dict) as flat dotted keys without the ``ignored`` ones."""
+    flat: dict[str, Any] = {}
+
+    def walk(x, key):
+        if key in ignored:
+            return
+        if isinstance(x, Mapping):
+            for k, v in x.items():
+                walk(v, f"{key}.{k}" if key else str(k))
+        else:
+            flat[key] = x
+
+    walk(config, "")
+    return flat
+
+
+def config_differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
+    """Dotted keys where two realisation keys (:func:`realisation_key`) differ, as 'key: a vs b'."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        if a.get(k, "<missing>") != b.get(k, "<missing>"):
+            out.append(f"{k}: {a.get(k, '<missing>')!r} vs {b.get(k, '<missing>')!r}")
+    return out
+
+
+def group_realisations(configs: Sequence[Mapping[str, Any]]) -> tuple[list[list[int]], list[str]]:
+    """Group runs by their resolved configs (nested dicts): ([indices of each group, first-seen order],
+    notes naming how each further group differs from the first)."""
+    keys = [realisation_key(c) for c in configs]
+    groups: list[list[int]] = []
+    for i, k in enumerate(keys):
+        for g in groups:
+            if keys[g[0]] == k:
+                g.append(i)
+                break
+        else:
+            groups.append([i])
+    notes = []
+    for g in groups[1:]:
+        diff = config_differences(keys[groups[0][0]], keys[g[0]])
+        shown = "; ".join(diff[:4]) + (f"; ... ({len(diff)} keys)" if len(diff) > 4 else "")
+        notes.append(f"runs {g} differ from runs {groups[0]} in more than seed and name ({shown})")
+    return groups, notes
+
+
+def ensemble_curves(
+    tables: Sequence[Mapping[str, np.ndarray]],
+    columns: Sequence[str] = CURVE_COLUMNS,
+    x: str = "shear_strain",
+    step: float | None = None,
+) -> tuple[np.ndarray, dict[str, dict[str, np.ndarray]]]:
+    """Mean and standard error (ddof = 1) of ``columns`` over the runs' ``tables`` (name -> (T,)) on a
+    common grid of ``x`` (G,): 0 (or the largest first x) to the smallest last x, at ``step`` (default:
+    the median record spacing of the first run). Returns (grid, {column: {"mean", "se", "n"}}), each
+    (G,); columns missing from a run are left out for it (``n`` counts the runs per point)."""
+    xs = [np.asarray(t[x], float) for t in tables]
+    if not xs or any(v.size < 2 for v in xs):
+        return np.zeros(0), {}
+    lo = max(float(np.nanmin(v)) for v in xs)
+    hi = min(float(np.nanmax(v)) for v in xs)
+    if step is None:
+        step = float(np.median(np.diff(xs[0])))
+    if not (step > 0 and hi > lo):
+        return np.zeros(0), {}
+    grid = lo + step * np.arange(int(math.floor((hi - lo) / step + 1e-9)) + 1)
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for c in columns:
+        rows = []
+        for t, v in zip(tables, xs, strict=True):
+            if c not in t:
+                continue
+            y = np.asarray(t[c], float)
+            ok = np.isfinite(v) & np.isfinite(y)
+            if ok.sum() < 2:
+                continue
+            o = np.argsort(v[ok], kind="stable")
+            rows.append(np.interp(grid, v[ok][o], y[ok][o]))
+        if not rows:
+            continue
+        Y = np.vstack(rows)
+        n = Y.shape[0]
+        sd = Y.std(axis=0, ddof=1) if n >= 2 else np.full(grid.size, np.nan)
+        out[c] = {"mean": Y.mean(axis=0), "se": sd / math.sqrt(n), "n": np.full(grid.size, n)}
+    return grid, out
+
+
+@dataclass
+class Ensemble:
+    """Statistics of R realisations (module docstring). ``labels``: the runs' labels."""
+
+    labels: list[str]
+    scalars: dict[str, dict[str, float]]
+    fractions: dict[str, dict[str, float]]
+    vectors: dict[str, dict[str, list[float]]]
+    claims: dict[str, dict[str, Any]]
+    grid: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    curves: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.labels)
+
+    def scalar(self, key: str) -> dict[str, float]:
+        """mean/se/sd/n of a dotted summary key (NaN entries if no run has it)."""
+        return self.scalars.get(key, {"n": 0, "mean": math.nan, "sd": math.nan, "se": math.nan})
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: everything but the curves (written as a CSV by :func:`write_ensemble`)."""
+        return {
+            "realisations": self.n,
+            "runs": list(self.labels),
+            "statistics": "mean, sd (ddof = 1) and se = sd / sqrt(n) over the runs where the value is finite",
+            "claims": self.claims,
+            "scalars": self.scalars,
+            "fractions": self.fractions,
+            "vectors": self.vectors,
+            "curves": {
+                "grid": "shear_strain",
+                "points": int(self.grid.size),
+                "from": float(self.grid[0]) if self.grid.size else math.nan,
+                "to": float(self.grid[-1]) if self.grid.size else math.nan,
+                "columns": sorted(self.curves),
+            },
+            "notes": list(self.notes),
+        }
+
+
+def ensemble_statistics(
+    summaries: Sequence[Mapping[str, Any]],
+    tables: Sequence[Mapping[str, np.ndarray]] | None = None,
+    labels: Sequence[str] | None = None,
+    columns: Sequence[str] = CURVE_COLUMNS,
+) -> Ensemble:
+    """Ensemble statistics of realisations (module docstring).
+
+    summaries: one per run (dicts as in ``summary.json``, NaN or None for missing numbers, a
+    ``"claims"`` block as made by :func:`simshear.analysis.claims.paper_claims`); tables: optional,
+    one per run, column name -> (T,) arrays with ``shear_strain`` (e.g. ``SeriesTable.columns``) for
+    the mean curves; labels: run names (default run-1, run-2, ...). The caller decides that the runs are
+    realisations of one setting (:func:`group_realisations`).
+    """
+    R = len(summaries)
+    if R == 0:
+        raise ValueError("no summary given")
+    if tables is not None and len(tables) != R:
+        raise ValueError("one table per summary")
+    labels = list(labels) if labels is not None else [f"run-{k + 1}" for k in range(R)]
+    flat = [flatten_summary(s) for s in summaries]
+    num_keys = sorted({k for f in flat for k in f[0]})
+    scalars = {k: mean_se([f[0].get(k, math.nan) for f in flat]) for k in num_keys}
+    bool_keys = sorted({k for f in flat for k in f[1]})
+    fractions = {}
+    for k in bool_keys:
+        vals = [f[1][k] for f in flat if k in f[1]]
+        fractions[k] = {"n": len(vals), "fraction": float(np.mean(vals)) if vals else math.nan}
+    vectors: dict[str, dict[str, list[float]]] = {}
+    for k in sorted({k for f in flat for k in f[2]}):
+        rows = [f[2][k] for f in flat if k in f[2]]
+        if len({len(r) for r in rows}) != 1:
+            continue  # unequal lengths: not the same quantity
+        stats = [mean_se(col) for col in zip(*rows, strict=True)]
+        vectors[k] = {s: [st[s] for st in stats] for s in ("mean", "se", "n")}
+    claims: dict[str, dict[str, Any]] = {}
+    names = [n for s in summaries for n in s.get("claims", {})]
+    for name in dict.fromkeys(names):
+        verdicts = [s.get("claims", {}).get(name, {}) for s in summaries]
+        decided = [v["holds"] for v in verdicts if v.get("holds") is not None]
+        val = mean_se(
+            [v.get("value", math.nan) if v.get("value") is not None else math.nan for v in verdicts]
+        )
+        claims[name] = {
+            "fraction": float(np.mean(decided)) if decided else math.nan,
+            "holds_in": int(sum(decided)),
+            "decided": len(decided),
+            "of": R,
+            "value_mean": val["mean"],
+            "value_se": val["se"],
+            "definition": next((v["definition"] for v in verdicts if "definition" in v), ""),
+        }
+    grid, curves = (np.zeros(0), {}) if tables is None else ensemble_curves(tables, columns)
+    notes = []
+    if R < 2:
+        notes.append("one realisation: no standard errors")
+    return Ensemble(labels, scalars, fractions, vectors, claims, grid, curves, notes)
+
+
+def write_ensemble(ens: Ensemble, out: Path, stem: str = "ensemble") -> list[Path]:
+    """Write ``<stem>.json`` (:meth:`Ensemble.as_dict`), ``<stem>.csv`` (one row per summary number:
+    key, n, mean, se, sd; then the claims as key, decided, fraction, value_mean, value_se) and
+    ``<stem>_curves.csv`` (shear_strain, then <column>_mean, <column>_se; angles in DEGREES) into
+    ``out``; returns the paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, (float, np.floating)):
+            return float(x) if math.isfinite(x) else None
+        if isinstance(x, np.integer):
+            return int(x)
+        return x
+
+    pj = out / f"{stem}.json"
+    pj.write_text(json.dumps(clean(ens.as_dict()), indent=2))
+    pc = out / f"{stem}.csv"
+    with pc.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["key", "n", "mean", "se", "sd"])
+        for k, s in ens.scalars.items():
+            w.writerow(
+                [k, s["n"]] + ["" if not math.isfinite(s[c]) else repr(s[c]) for c in ("mean", "se", "sd")]
+            )
+        w.writerow([])
+        w.writerow(["claim", "decided", "fraction", "value_mean", "value_se"])
+        for k, c in ens.claims.items():
+            w.writerow(
+                [k, c["decided"]]
+                + [
+                    "" if not math.isfinite(c[f]) else repr(c[f])
+                    for f in ("fraction", "value_mean", "value_se")
+                ]
+            )
+    paths = [pj, pc]
+    if ens.grid.size:
+        angles = {"theta_sigma", "theta_strain_rate_window", "theta_a", "theta_n", "theta_t"}
+        pk = out / f"{stem}_curves.csv"
+        names = ["shear_strain"]
+        cols = [ens.grid]
+        for c, d in ens.curves.items():
+            f = np.degrees if c in angles else (lambda v: v)
+            names += [f"{c}_mean", f"{c}_se"]
+            cols += [f(d["mean"]), f(d["se"])]
+        with pk.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(names)
+            for row in zip(*cols, strict=True):
+                w.writerow(["" if not np.isfinite(x) else repr(float(x)) for x in row])
+        paths.append(pk)
+    return paths
