@@ -9,7 +9,11 @@ of :func:`simshear.analysis.report.summarize`) and series tables of R realisatio
 - ``scalars``: for every numeric leaf of the summaries (dotted keys, e.g. ``initial_state.k0_circle``,
   ``dilatancy.variants.circle_plastic.mae_eq21``), n, mean, the sample standard deviation sd (ddof = 1)
   and the standard error of the mean se = sd / sqrt(n), over the runs where it is finite; booleans
-  give the fraction of True;
+  give the fraction of True. Principal directions (keys whose last part is ``theta_*_deg``) are axial
+  (period 180 deg), so they get the axial mean 0.5 arg <exp(2i theta)>, the circular standard deviation
+  0.5 sqrt(-2 ln R) of the doubled angles (which equals the ordinary sd for a narrow spread) and the
+  mean resultant length R (near 0: the runs' directions are spread around the circle and their mean
+  means nothing, e.g. the direction of an isotropic gamma = 0 fabric);
 - ``vectors``: the same, element by element, for numeric lists of equal length (the MAE against M);
 - ``claims``: for each of the paper's findings (:mod:`simshear.analysis.claims`), the fraction of the
   realisations in which it holds (over those that can decide it) and mean +- se of its value;
@@ -39,6 +43,7 @@ __all__ = [
     "CURVE_COLUMNS",
     "IGNORED_KEYS",
     "Ensemble",
+    "axial_mean_se",
     "config_differences",
     "ensemble_curves",
     "ensemble_statistics",
@@ -74,6 +79,29 @@ def mean_se(values) -> dict[str, float]:
     mean = float(x.mean()) if n else math.nan
     sd = float(x.std(ddof=1)) if n >= 2 else math.nan
     return {"n": n, "mean": mean, "sd": sd, "se": sd / math.sqrt(n) if n >= 2 else math.nan}
+
+
+def axial_mean_se(degrees) -> dict[str, float]:
+    """Axial (period 180 deg) n, mean, sd, se = sd / sqrt(n) and mean resultant length R of angles in
+    degrees (module docstring); the mean is wrapped to (-90, 90]."""
+    x = np.radians(np.asarray(degrees, dtype=float).ravel())
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if not n:
+        return {"n": 0, "mean": math.nan, "sd": math.nan, "se": math.nan, "R": math.nan}
+    z = np.mean(np.exp(2j * x))
+    R = float(abs(z))
+    mean = 0.5 * math.degrees(math.atan2(z.imag, z.real))
+    mean = mean + 180.0 if mean <= -90.0 else mean
+    sd = 0.5 * math.degrees(math.sqrt(-2.0 * math.log(R))) if n >= 2 and R > 0 else math.nan
+    if n >= 2 and R >= 1.0:
+        sd = 0.0
+    return {"n": n, "mean": mean, "sd": sd, "se": sd / math.sqrt(n) if n >= 2 else math.nan, "R": R}
+
+
+def _is_direction(key: str) -> bool:
+    last = key.rsplit(".", 1)[-1]
+    return last.startswith("theta_") and last.endswith("_deg")
 
 
 def flatten_summary(summary: Mapping[str, Any], prefix: str = "") -> tuple[dict, dict, dict]:
@@ -132,9 +160,11 @@ def config_differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[str]:
     return out
 
 
-def group_realisations(configs: Sequence[Mapping[str, Any]]) -> tuple[list[list[int]], list[str]]:
+def group_realisations(
+    configs: Sequence[Mapping[str, Any]], labels: Sequence[str] | None = None
+) -> tuple[list[list[int]], list[str]]:
     """Group runs by their resolved configs (nested dicts): ([indices of each group, first-seen order],
-    notes naming how each further group differs from the first)."""
+    notes naming how each further group differs from the first; runs named by ``labels`` if given)."""
     keys = [realisation_key(c) for c in configs]
     groups: list[list[int]] = []
     for i, k in enumerate(keys):
@@ -144,11 +174,17 @@ def group_realisations(configs: Sequence[Mapping[str, Any]]) -> tuple[list[list[
                 break
         else:
             groups.append([i])
+
+    def name(g):
+        return ", ".join(str(labels[k]) for k in g) if labels is not None else str(g)
+
     notes = []
     for g in groups[1:]:
         diff = config_differences(keys[groups[0][0]], keys[g[0]])
         shown = "; ".join(diff[:4]) + (f"; ... ({len(diff)} keys)" if len(diff) > 4 else "")
-        notes.append(f"runs {g} differ from runs {groups[0]} in more than seed and name ({shown})")
+        notes.append(
+            f"runs {name(g)} differ from runs {name(groups[0])} in more than seed and name ({shown})"
+        )
     return groups, notes
 
 
@@ -257,7 +293,10 @@ def ensemble_statistics(
     labels = list(labels) if labels is not None else [f"run-{k + 1}" for k in range(R)]
     flat = [flatten_summary(s) for s in summaries]
     num_keys = sorted({k for f in flat for k in f[0]})
-    scalars = {k: mean_se([f[0].get(k, math.nan) for f in flat]) for k in num_keys}
+    scalars = {
+        k: (axial_mean_se if _is_direction(k) else mean_se)([f[0].get(k, math.nan) for f in flat])
+        for k in num_keys
+    }
     bool_keys = sorted({k for f in flat for k in f[1]})
     fractions = {}
     for k in bool_keys:

@@ -47,7 +47,7 @@ from simshear.analysis.claims import paper_claims
 from simshear.analysis.elastic import elastic_increments, voigt_moduli
 from simshear.analysis.ensemble import Ensemble, ensemble_statistics, group_realisations, write_ensemble
 from simshear.analysis.fabric import FabricResult, analyse_fabric
-from simshear.analysis.initial_state import initial_state
+from simshear.analysis.initial_state import initial_state, initial_state_markdown
 from simshear.analysis.peaks import find_peaks
 from simshear.analysis.stress_fabric import stress_ratio_eq14, stress_ratio_eq16, stress_ratio_vector
 from simshear.analysis.tensors import (
@@ -1212,6 +1212,19 @@ def analyze_runs(
         files.extend(
             write_ensemble_figures(ens, d / "ensemble" if len(ensembles) == 1 else d, opts["formats"], parts)
         )
+    # the gamma = 0 states as a markdown table (one column per run, one per ensemble: mean +- se)
+    states: dict[str, Any] = {
+        ra.label: ra.summary["initial_state"] for ra in analyses if ra.table is not None
+    }
+    for label, ens in ensembles:
+        pre = "initial_state."
+        states[f"{label}, {ens.n} runs"] = {
+            k[len(pre) :]: v for k, v in ens.scalars.items() if k.startswith(pre)
+        }
+    if states:
+        p = out / "initial_state.md"
+        p.write_text(initial_state_markdown(states) + "\n")
+        files.append(p)
     if several:
         p = out / "summary.json"
         doc: dict[str, Any] = {
@@ -1266,12 +1279,12 @@ def realisation_ensembles(analyses: Sequence[RunAnalysis]) -> tuple[list[tuple[s
         members.append(ra)
     if len(members) < 2:
         return [], notes
-    groups, diff_notes = group_realisations(configs)
-    label_of = lambda k: members[k].label  # noqa: E731
-    notes.extend(
-        n.replace(f"runs {g}", "runs " + ", ".join(label_of(k) for k in g), 1)
-        for n, g in zip(diff_notes, groups[1:], strict=True)
-    )
+    groups, diff_notes = group_realisations(configs, [ra.label for ra in members])
+    notes.extend(diff_notes)
+
+    def label_of(k):
+        return members[k].label
+
     out, used = [], set()
     for g in groups:
         if len(g) < 2:
@@ -1442,6 +1455,21 @@ def _fabric_rows(t: SeriesTable) -> np.ndarray:
     return np.isfinite(t["a"])
 
 
+def _error_vs_M_figure(F, dil: dict[str, Any]):
+    """MAE of Eqs 21 and 22 against M for each stress-dilatancy variant of one run (None without)."""
+    curves, marks, M = [], [], None
+    for k, (v, r) in enumerate(dil.get("variants", {}).items()):
+        scan = r.get("mae_vs_M")
+        if not scan:
+            continue
+        M = scan["M"]
+        Mc = r["critical"]["M"]
+        curves.append((scan["eq21"], None, f"{v}: Eq 21 (M = {Mc:.3f})", f"C{k}-"))
+        curves.append((scan["eq22"], None, f"{v}: Eq 22", f"C{k}--"))
+        marks.append(Mc)
+    return F.fig_error_vs_M(M, curves, marks) if curves else None
+
+
 def write_figures(
     analyses: list[RunAnalysis], out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
 ) -> list[Path]:
@@ -1491,6 +1519,16 @@ def write_figures(
             )
         if not several:
             ax1.lines[0].set_label(r"$q/p$ (circle)")
+        # first peaks (filled) and global maxima (open) of both curves, as in summary.json
+        for r, ra in enumerate(shear):
+            col = ax1.lines[r].get_color()
+            for key in ("stress_ratio", "boundary_stress_ratio"):
+                pk = ra.summary["peaks"][key]
+                if pk["found"]:
+                    ax1.plot(pk["first_x"], pk["first_y"], "v", color=col, ms=4)
+                ax1.plot(pk["max_x"], pk["max_y"], "^", color=col, ms=4, mfc="none")
+        ax1.plot([], [], "kv", ms=4, label="first peak (smoothed)")
+        ax1.plot([], [], "k^", ms=4, mfc="none", label="maximum")
         ax1.set_ylabel(r"$q/p$, $\tau/\sigma$ (-)")
         fig.axes[1].set_ylabel(r"$\varepsilon_v$ (-), compression +")
         ax1.legend(frameon=False, fontsize=6)
@@ -1577,6 +1615,10 @@ def write_figures(
                 fontsize=7,
             )
             save(fig, d / "fig13_stress_dilatancy")
+        if "dilatancy" in parts:
+            fig = _error_vs_M_figure(F, ra.summary["dilatancy"])
+            if fig is not None:
+                save(fig, d / "fig13b_dilatancy_error_vs_M")
     if several:
         labs = [ra.label for ra in shear]
         if "fabric" in parts:
