@@ -155,7 +155,8 @@ def analyze(
     region: RegionOpt = "circle",
     fmt: FormatOpt = None,
 ) -> None:
-    """The paper's whole analysis: series.csv, summary.json and Figs 4, 5, 7-13."""
+    """The paper's whole analysis: series.csv, summary.json and Figs 4, 5, 7-13; runs that differ only in
+    seed (and name) also get an ensemble section: mean +- standard error and the paper's findings."""
     _analyze(("series", "fabric", "qp", "dilatancy"), runs, out, strains, bins, region, fmt)
 
 

@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from simshear.analysis.tensors import non_coaxiality
+
 __all__ = ["EARLY_STRAIN", "FABRIC_LAG_FALLBACK", "PAPER_PEAK_STRAIN", "PEAK_TOLERANCE", "paper_claims"]
 
 EARLY_STRAIN = 0.01  # "early": the first 1% of shear strain, where the issue measured the lag
@@ -58,8 +60,6 @@ def _mean_deg(x, sel) -> float:
 def paper_claims(columns: Mapping[str, np.ndarray], summary: Mapping[str, Any]) -> dict[str, dict]:
     """The claims of the module docstring for one run: ``columns`` of its series table (angles in rad),
     ``summary`` its summary so far (MAEs, peaks, dilatancy variants)."""
-    from simshear.analysis.tensors import non_coaxiality
-
     gamma = np.asarray(columns["shear_strain"], float)
     out: dict[str, dict] = {}
     m14, m16 = summary.get("mae_eq14", math.nan), summary.get("mae_eq16", math.nan)

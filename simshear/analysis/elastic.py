@@ -20,9 +20,10 @@ and with N_c = z N / 2 contacts, branch length l^2 ~ 4 <r^2> and solid fraction 
 Assumptions, said where the numbers are reported: isotropic fabric, affine contact displacements (the
 Voigt bound: real packings are softer, mostly in shear, because particles also rearrange
 non-affinely, so this correction is a LOWER bound of the elastic strain), moduli fixed at the
-gamma = 0 state. At the paper's settings (contact kn = 5e7, kt = 3e7 N/m, z ~ 3.9, phi ~ 0.82) K ~ 2.5e7
-and G ~ 2e7 Pa, i.e. about 200 p: a rise of q/p from 0.1 to 0.37 at 130 kPa is an elastic eps_s of
-about 1.8e-3.
+gamma = 0 state. Measured at the paper's settings (dense test, seeds 1-4: contact kn = 5e7, kt = 3e7 N/m,
+z = 3.46-3.53 at gamma = 0, phi = 0.82): K = 2.26e7-2.30e7 and G = 1.81e7-1.84e7 Pa, i.e. 175 p and
+140 p at p = 130 kPa, so the rise of q/p from 0.07 to 0.40 at the start of shear is an elastic eps_s of
+about 2.4e-3.
 """
 
 from __future__ import annotations

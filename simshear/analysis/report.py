@@ -2,27 +2,47 @@
 
 This is what ``simshear analyze | fabric | qp | dilatancy`` run; each command is one call of
 :func:`analyze_runs`. The mathematics lives in the sibling modules (``tensors``: Eqs 1, 2, 15;
-``fabric``: Eqs 3-8; ``stress_fabric``: Eqs 14, 16; ``dilatancy``: Eqs 21, 22); this module only reads
-run files, lines the series up, chooses windows and frames, and writes files.
+``fabric``: Eqs 3-8; ``stress_fabric``: Eqs 14, 16; ``dilatancy``: Eqs 17-22; ``boundary``: the walls'
+stress and strains; ``elastic``: plastic strains; ``peaks``: first peak and maximum; ``initial_state``:
+gamma = 0; ``claims``: the paper's findings per run; ``ensemble``: statistics over realisations); this
+module only reads run files, lines the series up, chooses windows and frames, and writes files.
 
 Output layout (``DIR``, default ``<run stem>_analysis`` beside the first run file):
 
-- one run: ``DIR/series.csv``, ``DIR/fabric_frames.csv``, ``DIR/summary.json`` and the figures
-  ``DIR/fig04_stress_strain.png`` ... ``DIR/fig13_stress_dilatancy.png``;
+- one run: ``DIR/series.csv``, ``DIR/fabric_frames.csv``, ``DIR/summary.json``, ``DIR/initial_state.md``
+  (the gamma = 0 state as a markdown table) and the figures ``DIR/fig04_stress_strain.png`` ...
+  ``DIR/fig13_stress_dilatancy.png``, ``DIR/fig13b_dilatancy_error_vs_M.png``;
 - several runs: the same per-run files in ``DIR/<label>/`` (label = the config's ``name``, made unique
   with a suffix ``-2``, ``-3``... if two runs share it), the overlaid Figs 4, 10, 12, 13 in ``DIR/``, and
-  ``DIR/summary.json`` holding ``{"runs": {label: summary}}``.
+  ``DIR/summary.json`` holding ``{"runs": {label: summary}}``; ``DIR/initial_state.md`` with one column
+  per run and per ensemble;
+- realisations (complete runs whose resolved configs agree but for ``seed`` and ``name``,
+  :func:`realisation_ensembles`): ``DIR/ensemble.json``, ``DIR/ensemble.csv``,
+  ``DIR/ensemble_curves.csv``, the band figures in ``DIR/ensemble/`` and ``"ensemble"`` in
+  ``DIR/summary.json``; runs of several settings give one ``DIR/ensemble_<label>/`` per group of two or
+  more and ``"ensembles"``; unlike runs are never averaged (the printout says how they differ).
 
 Where the numbers come from (repeated in ``summary.json`` under ``"sources"``):
 
 - q/p, p, theta_sigma: the PFC measurement-circle stress (``stress`` series); tau/sigma: the top wall;
-- eps_v: from the specimen height (compression positive); eps_s: accumulated from the wall-based strain
+  the walls' stress tensor (side walls' horizontal stress, top wall's vertical and shear stress) for K0
+  and the boundary region;
+- eps_v: from the specimen height (compression positive); eps_s accumulated from the wall-based strain
   increments, d eps_s = sqrt(d gamma^2 + d eps_v^2), which is Eq (17)'s measure
-  sqrt((de_xx - de_yy)^2 + (2 de_xy)^2) with a constant width. These are TOTAL strains: the elastic part
-  is small (kn/p ~ 770) but not zero, mostly in the first percent of shear;
-- d eps_v/d eps_s: :func:`simshear.analysis.dilatancy.local_derivative` (local quadratic) in a window of
-  :func:`derivative_window` in eps_s; theta_eps for Eq (21): the major direction of the circle strain rate
-  averaged over the same window (the raw per-record direction is noisy: it is in series.csv too);
+  sqrt((de_xx - de_yy)^2 + (2 de_xy)^2) with a constant width (TOTAL strains);
+- stress-dilatancy (Eqs 21, 22) in four variants, each using ONE region's strains, stress and strain
+  direction: ``circle_total``, ``circle_plastic`` (the default, as in the paper: the circle's strain rate
+  integrated over time, the circle's stress), ``boundary_total``, ``boundary_plastic`` (the walls'
+  strains and stress tensor); plastic = total minus the elastic increments from the stress increments
+  and the affine isotropic moduli (``elastic``). d eps_v/d eps_s:
+  :func:`simshear.analysis.dilatancy.local_derivative` (local quadratic) in a window of
+  :func:`derivative_window` in the variant's eps_s; theta_eps: the major direction of the variant's
+  strain increments summed over the same window (the raw per-record direction of the circle strain
+  rate is noisy: it is in series.csv too, ``theta_strain_rate``; ``theta_strain_rate_window`` is the
+  circle's windowed one, used in Fig 5). The MAE of each variant is also given against M over
+  :data:`DILATANCY_M_GRID`, since the critical state is not reached by gamma 0.15;
+- peaks: the first peak of a smoothed curve followed by softening and the global maximum, separately,
+  for the circle q/p and the top wall's tau/sigma (:mod:`simshear.analysis.peaks`);
 - fabric: the 10-degree series stored in the file when ``bins == 10`` and they exist, otherwise
   recomputed from the frames (then the fabric columns of series.csv are filled only at the records of
   the frames, NaN elsewhere, and the summary says so).
@@ -72,11 +92,13 @@ __all__ = [
     "inertial_number",
     "observables",
     "parse_options",
+    "realisation_ensembles",
     "run_label",
     "run_status",
     "select_frames",
     "series_table",
     "summarize",
+    "write_ensemble_figures",
     "write_figures",
     "write_series_csv",
 ]
