@@ -239,3 +239,31 @@ def test_particles_scene(tmp_path):
     assert (tmp_path / "o" / "series.csv").exists()
     assert not (tmp_path / "o" / "fig07_rose_normals.png").exists()
     assert any("supports only series.csv" in line for line in res.lines())
+
+
+def test_circle_strain_agrees_with_the_particle_displacements(tiny_run):
+    """The circle's volumetric strain, integrated from the least-squares strain rate sampled at every
+    record, against an affine fit of the displacements of the same particles between consecutive frames
+    (0.01 of shear strain apart): two independent measures of the circle's deformation. Tolerance 6e-4
+    per interval: the sampled rate misses the velocity fluctuations between records; measured
+    differences are 0.3e-4 to 4e-4 per interval on this run and on the dense runs (seeds 1-4)."""
+    ra = report.analyze_run(tiny_run)
+    run, t = ra.run, ra.table
+    cfg = run.config
+    g, ev = t["shear_strain"], t["eps_v_circle_total"]
+    checked = 0
+    for k in range(run.n_frames - 1):
+        f0, f1 = run.frame(k), run.frame(k + 1)
+        if f1.shear_strain - f0.shear_strain < 0.005:
+            continue
+        x0, x1 = f0.particles["position"], f1.particles["position"]
+        c = report._frame_centre(f0.walls, cfg.specimen.width)
+        sel = np.sum((x0 - c) ** 2, axis=1) <= cfg.measurement.circle_radius**2
+        X = x0[sel] - x0[sel].mean(0)
+        U = (x1 - x0)[sel] - (x1 - x0)[sel].mean(0)
+        F, *_ = np.linalg.lstsq(X, U, rcond=None)  # u = X F: displacement gradient F.T
+        dev_frames = -np.trace(F)  # compression positive
+        i0, i1 = np.argmin(abs(g - f0.shear_strain)), np.argmin(abs(g - f1.shear_strain))
+        assert abs((ev[i1] - ev[i0]) - dev_frames) < 6e-4, (f0.shear_strain, ev[i1] - ev[i0], dev_frames)
+        checked += 1
+    assert checked >= 4
