@@ -122,3 +122,38 @@ def test_initial_state_reads_the_first_record():
     assert "| at gamma = 0 | dense | loose (8) |" in md
     assert "| void ratio e | 0.2200 | 0.2600 +- 0.0010 |" in md
     assert "| K0 = sigma_xx/sigma_yy, circle | 0.600 | 0.700 |" in md
+
+
+def _boundary_forces(stress_at, width, h, phi, n_seg=400):
+    """Midpoint-rule boundary forces of a stress field sigma(x) (2, 2) on the parallelogram of the
+    device (bottom-left corner at 0, side walls turned by phi): points (M, 2), forces received by the
+    walls F = sigma n dL (M, 2)."""
+    t = np.tan(phi)
+    corners = np.array([[0.0, 0.0], [width, 0.0], [width + h * t, h], [h * t, h]])  # counterclockwise
+    pts, frc = [], []
+    for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+        d = (b - a) / n_seg
+        n = np.array([d[1], -d[0]]) / np.hypot(*d)  # outward for a counterclockwise polygon
+        for k in range(n_seg):
+            x = a + (k + 0.5) * d
+            pts.append(x)
+            frc.append(stress_at(x) @ n * np.hypot(*d))
+    return np.array(pts), np.array(frc)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.1])
+def test_boundary_average_stress_is_the_area_mean(phi):
+    """A uniform stress, and a linear field in equilibrium (sigma_xx = s0 + c y, div sigma = 0): the
+    first moment of the boundary forces is the area mean of sigma (the midpoint rule is exact for
+    these fields, so to round-off)."""
+    from simshear.analysis.boundary import boundary_average_stress
+
+    w, h = 0.16, 0.155
+    uni = np.array([[9.0e4, -2.5e4], [-2.5e4, 1.3e5]])
+    p, f = _boundary_forces(lambda x: uni, w, h, phi)
+    np.testing.assert_allclose(boundary_average_stress(p, f, w * h), uni, rtol=1e-9)
+    c = 4.0e5  # Pa/m: the side walls push harder near the top
+    lin = lambda x: np.array([[1.0e5 + c * x[1], -2.0e4], [-2.0e4, 1.3e5]])  # noqa: E731
+    p, f = _boundary_forces(lin, w, h, phi)
+    mean = np.array([[1.0e5 + c * h / 2, -2.0e4], [-2.0e4, 1.3e5]])
+    np.testing.assert_allclose(boundary_average_stress(p, f, w * h), mean, rtol=1e-9)

@@ -267,3 +267,33 @@ def test_circle_strain_agrees_with_the_particle_displacements(tiny_run):
         assert abs((ev[i1] - ev[i0]) - dev_frames) < 6e-4, (f0.shear_strain, ev[i1] - ev[i0], dev_frames)
         checked += 1
     assert checked >= 4
+
+
+def test_wall_stress_series_matches_the_frames(tiny_run):
+    """The recorded wall_stress (first moment of the wall contact forces) equals the same quantity
+    computed from each frame's contacts, and the analysis' boundary q/p is taken from it."""
+    from simshear.analysis.boundary import boundary_average_stress
+    from simshear.analysis.fabric import tangent
+    from simshear.analysis.tensors import stress_ratio
+
+    run = report.read_run(tiny_run)
+    ws, t = run.series["wall_stress"], run.series["time"]
+    with h5py.File(tiny_run, "r") as f:
+        ftimes = f["particles/all/position/time"][()]
+    width = run.config.specimen.width
+    matched = 0
+    for k in range(run.n_frames):
+        i = int(np.argmin(np.abs(t - ftimes[k])))
+        if abs(t[i] - ftimes[k]) > 1e-9:
+            continue
+        fr = run.frame(k)
+        c = fr.contacts
+        w = c["j"] < 0
+        force = c["fn"][w, None] * c["normal"][w] + c["ft"][w, None] * tangent(c["normal"][w])
+        h = fr.walls[3, 0, 1] - fr.walls[0, 0, 1]
+        np.testing.assert_allclose(boundary_average_stress(c["point"][w], force, width * h), ws[i], rtol=1e-9)
+        matched += 1
+    assert matched >= 3
+    ra = report.analyze_run(tiny_run)
+    assert ra.table.meta["boundary_stress_source"].startswith("wall_stress series")
+    np.testing.assert_allclose(ra.table["stress_ratio_boundary"], stress_ratio(ws), rtol=1e-12)

@@ -15,17 +15,35 @@ compression-positive stress sigma pushes a wall of outward normal n and length L
     left   (n = -(cos phi, -sin phi)):                  F_x = -(sigma_xx - sigma_xy tan phi) h
 
 hence sigma_yy = F_top,y / w, sigma_xy = F_top,x / w (the top wall's shear stress tau = -sigma_xy) and
-sigma_xx = (F_right,x - F_left,x) / (2 h) + sigma_xy tan phi. The vertical stress is the TOP wall's,
-the one the servo holds at the consolidation stress: friction on the side walls carries part of the
-vertical load, so the bottom wall sees less (about 17% less at gamma = 0 in the dense test), and the
-side walls' vertical forces (which would give sigma_yx) are not used for the same reason.
+sigma_xx = (F_right,x - F_left,x) / (2 h) + sigma_xy tan phi (:func:`boundary_stress`). The vertical
+stress is the TOP wall's, the one the servo holds at the consolidation stress: friction on the side walls
+carries part of the vertical load, so the bottom wall sees less (about 17% less at gamma = 0 in the dense
+test). This is what K0 "from the walls" means (side walls' horizontal stress over the top wall's
+vertical stress), but it is NOT the specimen's mean stress once it is sheared: the rotating side walls
+push with a pressure that varies along them, a couple that carries much of the shear and that the
+resultants do not see (dense test, gamma 0.06-0.15: q/p 0.15-0.22 from the resultants against 0.28-0.35
+from the contacts, the circle's 0.32-0.41).
+
+The specimen's mean stress from its boundary is the first moment of the wall contact forces
+(:func:`boundary_average_stress`): for a body in equilibrium, the average of sigma over its area A equals
+(1/A) sum over the boundary forces of F (x) x, whatever the stress inside, and the sum does not depend
+on the origin when the forces balance. With F the force a wall RECEIVES at contact point x this is
+compression positive. It is what the ``boundary`` region of the stress-dilatancy comparison uses.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BOTTOM", "LEFT", "RIGHT", "TOP", "boundary_strain_increments", "boundary_stress"]
+__all__ = [
+    "BOTTOM",
+    "LEFT",
+    "RIGHT",
+    "TOP",
+    "boundary_average_stress",
+    "boundary_strain_increments",
+    "boundary_stress",
+]
 
 BOTTOM, LEFT, RIGHT, TOP = 0, 1, 2, 3
 
@@ -56,6 +74,22 @@ def boundary_stress(wall_force, height, width: float, side_wall_angle=None) -> n
     with np.errstate(divide="ignore", invalid="ignore"):
         s[:, 0, 0] = (f[:, RIGHT, 0] - f[:, LEFT, 0]) / (2.0 * h) + sxy * np.tan(phi)
     return s
+
+
+def boundary_average_stress(point, force, area: float) -> np.ndarray:
+    """Mean stress of a specimen from the forces on its boundary, (1/A) sum_c F_c (x) x_c (2, 2) [Pa],
+    compression positive (module docstring): point (M, 2) [m] the wall contact points, force (M, 2)
+    [N/m] the force each wall receives there, area [m^2] of the specimen (width x height for the
+    parallelogram). Symmetrised (the antisymmetric part is the unbalanced moment, ~0 when quasi-static).
+    """
+    x = np.asarray(point, dtype=float)
+    f = np.asarray(force, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 2 or f.shape != x.shape:
+        raise ValueError("point and force must be (M, 2) arrays of equal shape")
+    if not area > 0:
+        raise ValueError("area must be positive")
+    s = f.T @ x / area
+    return 0.5 * (s + s.T)
 
 
 def boundary_strain_increments(shear_strain, volumetric_strain) -> np.ndarray:

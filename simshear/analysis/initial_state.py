@@ -11,7 +11,9 @@ every quantity is computed once:
 - K0 from the walls: the side walls' horizontal stress over the top wall's vertical stress
   (``k0_walls``, :func:`simshear.analysis.boundary.boundary_stress`), and the bottom wall's vertical
   stress beside the top's (side-wall friction carries the difference);
-- q/p and theta_sigma (circle and walls), the fabric a, theta_a, a_n, theta_n of the table's
+- the specimen's mean stress from the first moment of the wall contact forces (``k0_boundary``, q/p
+  and theta_sigma of it), which averages the vertical stress between the top and the bottom wall;
+- q/p and theta_sigma (circle), the fabric a, theta_a, a_n, theta_n of the table's
   estimator and region, the coordination number (particle-particle contacts x 2 / N) and the void
   ratio of the whole specimen.
 """
@@ -36,9 +38,10 @@ INITIAL_STATE_FIELDS: dict[str, tuple[str, str]] = {
     "sigma_yy_walls": ("sigma_yy_walls", "Pa"),
     "sigma_yy_bottom": ("sigma_yy_bottom", "Pa"),
     "stress_ratio": ("stress_ratio", "-"),
-    "stress_ratio_walls": ("stress_ratio_walls", "-"),
+    "k0_boundary": ("k0_boundary", "-"),
+    "stress_ratio_boundary": ("stress_ratio_boundary", "-"),
     "theta_sigma_deg": ("theta_sigma", "deg"),
-    "theta_sigma_walls_deg": ("theta_sigma_walls", "deg"),
+    "theta_sigma_boundary_deg": ("theta_sigma_boundary", "deg"),
     "a": ("a", "-"),
     "theta_a_deg": ("theta_a", "deg"),
     "a_n": ("a_n", "-"),
@@ -73,6 +76,7 @@ def initial_state(columns: Mapping[str, np.ndarray], tolerance: float = 1e-6) ->
         "k0_circle": "sigma_xx / sigma_yy of the measurement-circle stress",
         "k0_walls": "side walls' horizontal force / height over the top wall's vertical force / width",
         "sigma_yy_bottom": "the bottom wall's vertical force / width (side-wall friction carries the rest)",
+        "k0_boundary": "sigma_xx / sigma_yy of the specimen's mean stress from the wall contact forces",
         "fabric": "a, theta_a, a_n, theta_n of the analysis' fabric estimator and region",
         "coordination_number": "2 x particle-particle contacts / particles (rattlers included)",
         "void_ratio": "void area / solid area of the whole specimen",
@@ -84,6 +88,7 @@ _MD_ROWS = (
     ("void ratio e", "void_ratio", "{:.4f}"),
     ("K0 = sigma_xx/sigma_yy, circle", "k0_circle", "{:.3f}"),
     ("K0, walls (side / top)", "k0_walls", "{:.3f}"),
+    ("K0, specimen mean from the wall contacts", "k0_boundary", "{:.3f}"),
     ("q/p, circle", "stress_ratio", "{:.3f}"),
     ("theta_sigma [deg], circle", "theta_sigma_deg", "{:.1f}"),
     ("fabric a", "a", "{:.3f}"),

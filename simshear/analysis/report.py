@@ -62,11 +62,17 @@ from typing import Any
 import numpy as np
 
 from simshear.analysis import dilatancy as dil
-from simshear.analysis.boundary import BOTTOM, boundary_strain_increments, boundary_stress
+from simshear.analysis.boundary import (
+    BOTTOM,
+    boundary_average_stress,
+    boundary_strain_increments,
+    boundary_stress,
+)
+from simshear.analysis.boundary import TOP as TOP_WALL
 from simshear.analysis.claims import paper_claims
 from simshear.analysis.elastic import elastic_increments, voigt_moduli
 from simshear.analysis.ensemble import Ensemble, ensemble_statistics, group_realisations, write_ensemble
-from simshear.analysis.fabric import FabricResult, analyse_fabric
+from simshear.analysis.fabric import FabricResult, analyse_fabric, tangent
 from simshear.analysis.initial_state import initial_state, initial_state_markdown
 from simshear.analysis.peaks import find_peaks
 from simshear.analysis.stress_fabric import stress_ratio_eq14, stress_ratio_eq16, stress_ratio_vector
@@ -126,7 +132,7 @@ _DEG_COLUMNS = {
     "phi_mobilised",
 }
 _DEG_COLUMNS |= {f"{c}{s}" for c in ("theta_a", "theta_n", "theta_t") for s in ("", "_tensor")}
-_DEG_COLUMNS |= {"theta_sigma_walls"} | {f"theta_eps_{r}_{k}" for r in ("circle", "boundary")
+_DEG_COLUMNS |= {"theta_sigma_boundary"} | {f"theta_eps_{r}_{k}" for r in ("circle", "boundary")
                                          for k in ("total", "plastic")}  # fmt: skip
 
 
@@ -465,25 +471,33 @@ def series_table(
             cols["boundary_stress_ratio"] = obs["top_shear_stress"] / obs["top_normal_stress"]
     else:
         cols["boundary_stress_ratio"] = np.full(T, np.nan)
-    # the specimen's stress from the wall forces (the "boundary" region, simshear.analysis.boundary)
-    sigma_w = None
+    # the walls (simshear.analysis.boundary): K0 from the resultants (side walls' horizontal stress over
+    # the top wall's vertical stress), the specimen's mean stress from the wall contacts' first moment
     if "wall_force" in obs and "height" in obs and obs["wall_force"].shape[1:] == (4, 2):
         width_m = float(run.config.specimen.width)
-        sigma_w = boundary_stress(
+        sigma_r = boundary_stress(
             obs["wall_force"].astype(float), obs["height"].astype(float), width_m, obs.get("side_wall_angle")
         )
-        cols["sigma_xx_walls"] = sigma_w[:, 0, 0]
-        cols["sigma_yy_walls"] = sigma_w[:, 1, 1]
+        cols["sigma_xx_walls"] = sigma_r[:, 0, 0]
+        cols["sigma_yy_walls"] = sigma_r[:, 1, 1]
         cols["sigma_yy_bottom"] = -obs["wall_force"][:, BOTTOM, 1].astype(float) / width_m
         with np.errstate(divide="ignore", invalid="ignore"):
-            cols["k0_walls"] = sigma_w[:, 0, 0] / sigma_w[:, 1, 1]
-        cols["stress_ratio_walls"] = stress_ratio(sigma_w)
-        cols["theta_sigma_walls"] = major_direction(sigma_w)
+            cols["k0_walls"] = sigma_r[:, 0, 0] / sigma_r[:, 1, 1]
     else:
-        for c in ("sigma_xx_walls", "sigma_yy_walls", "sigma_yy_bottom", "k0_walls", "stress_ratio_walls",
-                  "theta_sigma_walls"):  # fmt: skip
+        for c in ("sigma_xx_walls", "sigma_yy_walls", "sigma_yy_bottom", "k0_walls"):
             cols[c] = np.full(T, np.nan)
-        notes.append("no wall_force series: the walls' stress (K0, boundary region) is not available")
+        notes.append("no wall_force series: K0 from the walls is not available")
+    sigma_w, meta["boundary_stress_source"] = _boundary_stress_series(run, obs)
+    if sigma_w is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cols["k0_boundary"] = sigma_w[:, 0, 0] / sigma_w[:, 1, 1]
+        cols["stress_ratio_boundary"] = stress_ratio(sigma_w)
+        cols["theta_sigma_boundary"] = major_direction(sigma_w)
+        if "interpolated" in meta["boundary_stress_source"]:
+            notes.append(meta["boundary_stress_source"])
+    else:
+        for c in ("k0_boundary", "stress_ratio_boundary", "theta_sigma_boundary"):
+            cols[c] = np.full(T, np.nan)
     ts = major_direction(sigma)
     cols["theta_sigma"] = ts
     cols["theta_strain_rate"] = major_direction(rate)
@@ -553,7 +567,12 @@ def series_table(
     meta["dilatancy_compare_from_gamma"] = skip
     regions = {"circle": (d_circle, sigma, qp, ts)}
     if sigma_w is not None:
-        regions["boundary"] = (d_boundary, sigma_w, cols["stress_ratio_walls"], cols["theta_sigma_walls"])
+        regions["boundary"] = (
+            d_boundary,
+            sigma_w,
+            cols["stress_ratio_boundary"],
+            cols["theta_sigma_boundary"],
+        )
     moduli = _elastic_moduli(run, obs)
     meta["elastic_moduli"] = moduli
     meta["dilatancy"] = {}
@@ -612,15 +631,56 @@ _DILATANCY_SOURCES = {
     "velocities integrated over time (trapezoid); q/p, theta_sigma of the circle stress; theta_eps of "
     "the same increments summed over the derivative window",
     "boundary": "boundary: strain increments from the walls (d gamma, d eps_v from the height); q/p, "
-    "theta_sigma of the walls' stress tensor (side walls' horizontal stress, top wall's vertical and "
-    "shear stress, simshear.analysis.boundary): tau/sigma alone is a ratio on one plane, not q/p, and "
-    "Eq 21 needs q/p and theta_sigma of the same region as the strains; theta_eps of the walls' "
-    "increments summed over the derivative window",
+    "theta_sigma of the specimen's mean stress from the first moment of the wall contact forces "
+    "(simshear.analysis.boundary.boundary_average_stress): tau/sigma of the top wall is a ratio on one "
+    "plane, not q/p, misses the shear that the rotating side walls carry, and Eq 21 needs q/p and "
+    "theta_sigma of the same region as the strains; theta_eps of the walls' increments summed over the "
+    "derivative window",
     "total": "total strains",
     "plastic": "plastic strains: total minus the elastic increments from the measured stress increments "
     "of the same region and the affine (Voigt) isotropic moduli at gamma = 0 (simshear.analysis.elastic; "
     "a lower bound of the elastic part)",
 }
+
+
+def _boundary_stress_series(run: Run, obs: dict[str, np.ndarray]) -> tuple[np.ndarray | None, str]:
+    """The specimen's mean stress from its boundary (T, 2, 2) [Pa] and where it came from: the
+    ``wall_stress`` series, or (older run files) :func:`boundary_average_stress` of each frame's wall
+    contacts interpolated linearly in time between the frames; (None, reason) without either."""
+    if "wall_stress" in obs:
+        return obs["wall_stress"].astype(
+            float
+        ), "wall_stress series (first moment of the wall contact forces)"
+    t = obs["time"].astype(float)
+    if run.n_frames < 2 or t.size == 0:
+        return None, "no wall_stress series and fewer than 2 frames"
+    import h5py
+
+    with h5py.File(run.path, "r") as f:
+        ftimes = f["particles/all/position/time"][()]
+    width = float(run.config.specimen.width)
+    ts, ss = [], []
+    for k in range(run.n_frames):
+        fr = run.frame(k)
+        c = fr.contacts
+        w = c["j"] < 0
+        if not w.any() or fr.walls.shape[0] < 4:
+            continue
+        h = fr.walls[TOP_WALL, 0, 1] - fr.walls[_BOTTOM, 0, 1]
+        force = c["fn"][w, None] * c["normal"][w] + c["ft"][w, None] * tangent(c["normal"][w])
+        ts.append(ftimes[k])
+        ss.append(boundary_average_stress(c["point"][w], force, width * h))
+    if len(ts) < 2:
+        return None, "no wall_stress series and fewer than 2 frames with wall contacts"
+    ts, ss = np.asarray(ts), np.asarray(ss)
+    out = np.empty((t.size, 2, 2))
+    for i in range(2):
+        for j in range(2):
+            out[:, i, j] = np.interp(t, ts, ss[:, i, j])
+    return out, (
+        f"the run file has no wall_stress series: the boundary stress is the first moment of the wall "
+        f"contact forces of its {len(ts)} frames, interpolated linearly between them"
+    )
 
 
 def _window_direction(x: np.ndarray, d: np.ndarray, width: float) -> np.ndarray:

@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from simshear import measure
-from simshear.analysis.fabric import fabric_vectors
+from simshear.analysis.boundary import boundary_average_stress
+from simshear.analysis.fabric import fabric_vectors, tangent
 from simshear.config import SimpleShearConfig, dump, loads
 from simshear.core import ENERGY_GROWTH, NumericalError
 from simshear.core.loop import I_REBUILD
@@ -233,6 +234,13 @@ def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, An
         "max_overlap_ratio": max_overlap_ratio(p.radius, c),
         "wall_force": w.force.copy(),
         "wall_position": np.stack([w.p0, w.p1], axis=1),
+        # the specimen's mean stress from the first moment of the wall contact forces (what the
+        # resultants in wall_force cannot give: the side walls' pressure varies along them)
+        "wall_stress": boundary_average_stress(
+            c["point"][~pp],
+            c["fn"][~pp, None] * c["normal"][~pp] + c["ft"][~pp, None] * tangent(c["normal"][~pp]),
+            width * h,
+        ),
     }
     row.update({f"energy_{k}": v for k, v in energy.items()})
     # contact-normal and contact-force anisotropies at every record (Eqs 3-8), particle-particle contacts
