@@ -134,8 +134,9 @@ def test_claims_on_a_synthetic_run():
     cols = {
         "shear_strain": g,
         "theta_sigma": ts,
-        "theta_a": ts - np.radians(5.0),  # the fabric 5 deg behind the stress
-        "a": np.full(g.size, 0.2),
+        "theta_a": np.where(g < 0.005, 1.0, ts - np.radians(5.0)),  # the fabric 5 deg behind the stress
+        "a": np.where(g < 0.005, 0.0, 0.2),  # an isotropic start: its direction gets no weight
+        "stress_ratio": np.full(g.size, 0.3),
         "theta_strain_rate_window": ts + np.radians(10.0),  # the strain rate 10 deg ahead
         "volumetric_strain": -0.1 * g,
     }

@@ -16,11 +16,15 @@ Claims (the paper's Sections 4 and 5; angles counterclockwise from the vertical,
 - ``eq21_less_dilatant_than_eq22``: mean of Eq 21 - Eq 22 = q/p (1 - cos 2(theta_sigma - theta_eps))
   positive (dilation is negative). Non-negative by construction for one M: it measures how much the
   non-coaxiality acts, and fails only for coaxial runs (value: the mean difference);
-- ``fabric_lags_stress``: theta_a behind theta_sigma, mean of theta_sigma - theta_a [deg] over
-  0 < gamma <= the circle q/p's first peak (or <= :data:`FABRIC_LAG_FALLBACK` without one) positive;
-- ``stress_lags_strain_rate``: theta_sigma behind the strain-rate direction early in the shear, mean
-  of theta_eps - theta_sigma [deg] over 0 < gamma <= :data:`EARLY_STRAIN` positive (theta_eps of the
-  circle's strain increments summed over the derivative window, as in Fig 5);
+- ``fabric_lags_stress``: theta_a behind theta_sigma, the mean of theta_sigma - theta_a [deg] over
+  0 < gamma <= the circle q/p's first peak (or <= :data:`FABRIC_LAG_FALLBACK` without one) positive,
+  each record weighted by a^2: the direction of a nearly isotropic fabric is noise (its scatter is
+  about se(a) / (2 a) rad, with se(a) ~ sqrt(2 / contacts) ~ 0.07 for the ~370 contacts of the circle),
+  so records are weighted by the inverse variance of their direction;
+- ``stress_lags_strain_rate``: theta_sigma behind the strain-rate direction early in the shear, the
+  mean of theta_eps - theta_sigma [deg] over 0 < gamma <= :data:`EARLY_STRAIN` positive, weighted by
+  (q/p)^2 for the same reason (theta_eps of the circle's strain increments summed over the derivative
+  window, as in Fig 5);
 - ``dilates``: the final volumetric strain negative (dense specimens should, loose ones should not;
   value: -eps_v at the end, positive for dilation);
 - ``peak_near_0.09``: the circle q/p's first peak (:mod:`simshear.analysis.peaks`) within
@@ -51,10 +55,12 @@ def _claim(holds, value, definition) -> dict[str, Any]:
     return {"holds": None if holds is None else bool(holds), "value": v, "definition": definition}
 
 
-def _mean_deg(x, sel) -> float:
+def _mean_deg(x, sel, weight) -> float:
+    """Weighted mean [deg] of the angles x [rad] at the records ``sel`` (NaN without finite ones)."""
     x = np.asarray(x, float)[sel]
-    x = x[np.isfinite(x)]
-    return float(np.degrees(np.mean(x))) if x.size else math.nan
+    w = np.asarray(weight, float)[sel]
+    ok = np.isfinite(x) & np.isfinite(w) & (w > 0)
+    return float(np.degrees(np.sum(w[ok] * x[ok]) / np.sum(w[ok]))) if ok.any() else math.nan
 
 
 def paper_claims(columns: Mapping[str, np.ndarray], summary: Mapping[str, Any]) -> dict[str, dict]:
@@ -85,19 +91,21 @@ def paper_claims(columns: Mapping[str, np.ndarray], summary: Mapping[str, Any]) 
     fp = summary.get("peaks", {}).get("stress_ratio", {})
     upper = fp.get("first_x") if fp.get("found") else FABRIC_LAG_FALLBACK
     sel = (gamma > 0) & (gamma <= upper) & np.isfinite(np.asarray(columns["a"], float))
-    lag = _mean_deg(non_coaxiality(columns["theta_sigma"], columns["theta_a"]), sel)
+    a = np.asarray(columns["a"], float)
+    lag = _mean_deg(non_coaxiality(columns["theta_sigma"], columns["theta_a"]), sel, a**2)
     out["fabric_lags_stress"] = _claim(
         (lag > 0) if math.isfinite(lag) else None, lag,
-        "mean(theta_sigma - theta_a) [deg] > 0 over 0 < gamma <= the first peak of the circle q/p "
+        "a^2-weighted mean(theta_sigma - theta_a) [deg] > 0 over 0 < gamma <= the first peak of the circle q/p "
         f"(<= {FABRIC_LAG_FALLBACK} without one)",
     )  # fmt: skip
     out["fabric_lags_stress"]["upper_strain"] = float(upper)
     sel = (gamma > 0) & (gamma <= EARLY_STRAIN)
-    lag = _mean_deg(non_coaxiality(columns["theta_strain_rate_window"], columns["theta_sigma"]), sel)
+    qp = np.asarray(columns["stress_ratio"], float)
+    lag = _mean_deg(non_coaxiality(columns["theta_strain_rate_window"], columns["theta_sigma"]), sel, qp**2)
     out["stress_lags_strain_rate"] = _claim(
         (lag > 0) if math.isfinite(lag) else None,
         lag,
-        f"mean(theta_strain_rate - theta_sigma) [deg] > 0 over 0 < gamma <= {EARLY_STRAIN:g} (circle)",
+        f"(q/p)^2-weighted mean(theta_strain_rate - theta_sigma) [deg] > 0 over 0 < gamma <= {EARLY_STRAIN:g} (circle)",
     )
     ev = np.asarray(columns["volumetric_strain"], float)
     fin = ev[-1] if ev.size else math.nan
