@@ -424,11 +424,17 @@ def series_table(
 
     Columns (angles in rad): time [s], step, shear_strain, volumetric_strain, shear_strain_eps_s (eps_s),
     p [Pa], q [Pa], stress_ratio (q/p), sin_phi, phi_mobilised, boundary_stress_ratio (tau/sigma, top wall),
-    theta_sigma, theta_strain_rate (raw, circle), theta_strain_rate_window (window-averaged tensor),
-    theta_boundary_strain_rate, non_coaxiality (theta_sigma - theta_strain_rate_window), the fabric
-    columns a ... f0 of ``estimator`` and the same with suffix ``_tensor`` / ``_binned`` for both,
-    qp_eq14, qp_eq16, qp_vector, dilatancy_rate (d eps_v/d eps_s), dilatancy_rate_stderr,
-    dilatancy_eq21, dilatancy_eq22, coordination_number, sliding_fraction, void_ratio, top_normal_stress,
+    sigma_xx_circle, sigma_yy_circle [Pa], k0_circle; sigma_xx_walls, sigma_yy_walls, sigma_yy_bottom
+    [Pa], k0_walls (from the wall resultants); k0_boundary, stress_ratio_boundary, theta_sigma_boundary
+    (the specimen's mean stress from the wall contacts); theta_sigma, theta_strain_rate (raw, circle),
+    theta_strain_rate_window (the circle's strain increments summed over the derivative window, =
+    theta_eps_circle_total), theta_boundary_strain_rate, non_coaxiality (theta_sigma -
+    theta_strain_rate_window), the fabric columns a ... f0 of ``estimator`` and the same with suffix
+    ``_tensor`` / ``_binned`` for both, qp_eq14, qp_eq16, qp_vector; per stress-dilatancy variant V in
+    circle_total, circle_plastic, boundary_total, boundary_plastic: eps_v_V, eps_s_V (boundary_total's
+    are volumetric_strain and shear_strain_eps_s), theta_eps_V, dilatancy_rate_V, dilatancy_rate_stderr_V,
+    dilatancy_eq21_V, dilatancy_eq22_V, and the same without suffix for the default variant
+    (:data:`DILATANCY_DEFAULT`); coordination_number, sliding_fraction, void_ratio, top_normal_stress,
     top_shear_stress [Pa], energy_error_relative (error / boundary work).
     ``frames``: a precomputed :func:`fabric_frames` list (recomputed when needed otherwise).
     """
@@ -501,14 +507,8 @@ def series_table(
     ts = major_direction(sigma)
     cols["theta_sigma"] = ts
     cols["theta_strain_rate"] = major_direction(rate)
-    width = derivative_window(eps_s)
-    meta["derivative_window_eps_s"] = width
     # the circle's strain increments: its least-squares strain rate integrated over time (trapezoid)
     d_circle = 0.5 * (rate[1:] + rate[:-1]) * np.diff(t)[:, None, None] if T else np.zeros((0, 2, 2))
-    eps_v_c, eps_s_c = dil.strain_path(d_circle) if T else (np.zeros(0), np.zeros(0))
-    cols["eps_v_circle_total"], cols["eps_s_circle_total"] = eps_v_c, eps_s_c
-    te = _window_direction(eps_s_c, d_circle, derivative_window(eps_s_c)) if T else np.zeros(0)
-    cols["theta_strain_rate_window"] = te
     if "boundary_strain_rate" in obs:
         cols["theta_boundary_strain_rate"] = major_direction(obs["boundary_strain_rate"].astype(float))
     else:
@@ -602,6 +602,10 @@ def series_table(
         meta["critical"] = {"M": math.nan, "method": "none", "reached": None, "how": "too few records",
                             "spread": math.nan}  # fmt: skip
         meta["mae_eq21"] = meta["mae_eq22"] = math.nan
+        meta["derivative_window_eps_s"] = derivative_window(eps_s)
+    # the circle's strain direction over the derivative window (Fig 5) is the circle_total variant's
+    te = cols["theta_eps_circle_total"]
+    cols["theta_strain_rate_window"] = te
     cols["non_coaxiality"] = non_coaxiality(ts, te)
 
     for c in (
