@@ -1696,7 +1696,7 @@ def write_figures(
             )
             fig.axes[0].legend(frameon=False, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
             fig.axes[0].set_title(
-                f"M = {t.meta['critical']['M']:.3f}, total strains, "
+                f"M = {t.meta['critical']['M']:.3f}, {t.meta['dilatancy_default']} strains, "
                 rf"$\gamma \geq$ {t.meta['dilatancy_compare_from_gamma']:.2g}",
                 fontsize=7,
             )
