@@ -128,6 +128,14 @@ def test_grouping_by_config_without_seed_and_name(tmp_path):
     assert paths[2].read_text().splitlines()[0] == "shear_strain,stress_ratio_mean,stress_ratio_se"
 
 
+def test_group_labels():
+    from simshear.analysis.report import group_label
+
+    assert group_label(["tiny", "tiny"], 1) == "tiny"
+    assert group_label(["dense_1", "dense_2", "dense_10"], 1) == "dense"
+    assert group_label(["a", "b"], 2) == "group2"
+
+
 def test_claims_on_a_synthetic_run():
     g = np.linspace(0, 0.15, 151)
     ts = np.radians(45 * (1 - np.exp(-g / 0.01)))

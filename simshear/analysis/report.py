@@ -53,6 +53,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -95,6 +96,7 @@ __all__ = [
     "derivative_window",
     "fabric_frames",
     "frame_fabric",
+    "group_label",
     "inertial_number",
     "observables",
     "parse_options",
@@ -1377,8 +1379,7 @@ def realisation_ensembles(analyses: Sequence[RunAnalysis]) -> tuple[list[tuple[s
             if len(groups) > 1:
                 notes.append(f"{label_of(g[0])}: no other realisation of its setting, not averaged")
             continue
-        names = {configs[k].get("name") for k in g}
-        label = str(names.pop()) if len(names) == 1 else f"group{len(out) + 1}"
+        label = group_label([str(configs[k].get("name")) for k in g], len(out) + 1)
         while label in used:
             label += "+"
         used.add(label)
@@ -1388,6 +1389,14 @@ def realisation_ensembles(analyses: Sequence[RunAnalysis]) -> tuple[list[tuple[s
         )
         out.append((label, ens))
     return out, notes
+
+
+def group_label(names: Sequence[str], k: int) -> str:
+    """Label of a group of realisations: their common name, or the common stem of names like dense_1,
+    dense_2 (-> dense), else group<k>."""
+    if len(set(names)) == 1:
+        return names[0]
+    return os.path.commonprefix(list(names)).rstrip("_-. 0123456789") or f"group{k}"
 
 
 def _pm(st: dict[str, float], spec: str) -> str:
