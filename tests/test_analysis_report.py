@@ -297,3 +297,24 @@ def test_wall_stress_series_matches_the_frames(tiny_run):
     ra = report.analyze_run(tiny_run)
     assert ra.table.meta["boundary_stress_source"].startswith("wall_stress series")
     np.testing.assert_allclose(ra.table["stress_ratio_boundary"], stress_ratio(ws), rtol=1e-12)
+
+
+def test_a_run_of_one_record(tiny_run, tmp_path):
+    """A run killed right after its first record: the gamma = 0 state is reported, everything that
+    needs a shear is NaN (null in JSON), and no numpy warning escapes."""
+    import warnings
+
+    cut = tmp_path / "one.h5"
+    shutil.copy(tiny_run, cut)
+    with h5py.File(cut, "r+") as f:
+        f["simshear/status"].attrs["state"] = "interrupted"
+        for g in f["observables"].values():
+            for ds in ("step", "time", "value"):
+                g[ds].resize(1, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = report.analyze_runs([cut], tmp_path / "o", parts=("series", "dilatancy"))
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["initial_state"]["shear_strain"] == 0.0 and s["initial_state"]["k0_circle"] > 0
+    assert s["peaks"]["stress_ratio"]["found"] is False and s["mae_eq21"] is None
+    assert res.runs[0].summary["status"]["records"] == 1

@@ -891,6 +891,13 @@ def _finite(x):
     return x
 
 
+def _mean_deg(x) -> float:
+    """Mean [deg] of the finite angles x [rad]; NaN without any (a run of one record)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.degrees(np.mean(x))) if x.size else math.nan
+
+
 def _mae(a, b, mask=None) -> float:
     a, b = np.asarray(a, float), np.asarray(b, float)
     ok = np.isfinite(a) & np.isfinite(b)
@@ -970,11 +977,7 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
         },
         "dilatancy_window_eps_s": m["derivative_window_eps_s"],
         "dilatancy_compared_from_gamma": m["dilatancy_compare_from_gamma"],
-        "mean_non_coaxiality_deg": float(
-            np.degrees(np.nanmean(c["non_coaxiality"][gamma >= m["dilatancy_compare_from_gamma"]]))
-        )
-        if T
-        else math.nan,
+        "mean_non_coaxiality_deg": _mean_deg(c["non_coaxiality"][gamma >= m["dilatancy_compare_from_gamma"]]),
         "fabric": {
             "source": m["fabric_source"],
             "region": m["region"],
