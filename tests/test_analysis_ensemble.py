@@ -121,11 +121,12 @@ def test_grouping_by_config_without_seed_and_name(tmp_path):
         [{"shear_strain": np.linspace(0, 0.1, 11), "stress_ratio": np.ones(11)}] * 2,
     )
     paths = E.write_ensemble(ens, tmp_path)
-    assert [p.name for p in paths] == ["ensemble.json", "ensemble.csv", "ensemble_curves.csv"]
+    assert [p.name for p in paths] == ["ensemble.json", "ensemble.csv", "ensemble.md", "ensemble_curves.csv"]
+    assert "| c | 1/1 | 1 | d |" in paths[2].read_text()
     doc = json.loads(paths[0].read_text())  # NaN written as null: valid JSON
     assert doc["realisations"] == 2 and doc["claims"]["c"]["holds_in"] == 1
     assert "x,1,1.0,," in paths[1].read_text()
-    assert paths[2].read_text().splitlines()[0] == "shear_strain,stress_ratio_mean,stress_ratio_se"
+    assert paths[3].read_text().splitlines()[0] == "shear_strain,stress_ratio_mean,stress_ratio_se"
 
 
 def test_group_labels():

@@ -115,7 +115,7 @@ def paper_claims(columns: Mapping[str, np.ndarray], summary: Mapping[str, Any]) 
     g1 = fp.get("first_x", math.nan) if fp.get("found") else math.nan
     out["peak_near_0.09"] = _claim(
         abs(g1 - PAPER_PEAK_STRAIN) <= PEAK_TOLERANCE if fp.get("found") else (False if fp else None), g1,
-        f"the first peak of the circle q/p at |gamma - {PAPER_PEAK_STRAIN}| <= {PEAK_TOLERANCE} "
+        f"the first peak of the circle q/p at abs(gamma - {PAPER_PEAK_STRAIN}) <= {PEAK_TOLERANCE} "
         "(False without a first peak)",
     )  # fmt: skip
     return out

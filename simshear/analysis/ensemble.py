@@ -46,6 +46,7 @@ __all__ = [
     "axial_mean_se",
     "config_differences",
     "ensemble_curves",
+    "ensemble_markdown",
     "ensemble_statistics",
     "flatten_summary",
     "group_realisations",
@@ -333,9 +334,65 @@ def ensemble_statistics(
     return Ensemble(labels, scalars, fractions, vectors, claims, grid, curves, notes)
 
 
+#: (row name, summary key, format) of the figures in :func:`ensemble_markdown`; ``{v}`` is each
+#: stress-dilatancy variant
+MARKDOWN_ROWS = (
+    ("void ratio at gamma = 0", "initial_state.void_ratio", ".4f"),
+    ("K0 at gamma = 0, circle", "initial_state.k0_circle", ".3f"),
+    ("K0 at gamma = 0, walls (side / top)", "initial_state.k0_walls", ".3f"),
+    ("fabric a at gamma = 0", "initial_state.a", ".3f"),
+    ("theta_a at gamma = 0 [deg]", "initial_state.theta_a_deg", ".1f"),
+    ("first peak of q/p (circle)", "first_peak_stress_ratio", ".3f"),
+    ("gamma at the first peak of q/p", "shear_strain_at_first_peak", ".4f"),
+    ("maximum q/p", "max_stress_ratio", ".3f"),
+    ("gamma at the maximum q/p", "shear_strain_at_max_stress_ratio", ".4f"),
+    ("first peak of tau/sigma (top wall)", "first_peak_boundary_stress_ratio", ".3f"),
+    ("gamma at the first peak of tau/sigma", "shear_strain_at_first_peak_boundary", ".4f"),
+    ("final volumetric strain (compression +)", "final_volumetric_strain", ".4f"),
+    ("MAE Eq 14 / Eq 16", ("mae_eq14", "mae_eq16"), ".4f"),
+    ("M ({v})", "dilatancy.variants.{v}.critical.M", ".3f"),
+    (
+        "MAE Eq 21 / Eq 22 ({v})",
+        ("dilatancy.variants.{v}.mae_eq21", "dilatancy.variants.{v}.mae_eq22"),
+        ".4f",
+    ),
+)
+
+
+def ensemble_markdown(ens: Ensemble) -> str:
+    """The ensemble as markdown for a README: the main figures as mean +- se, and each of the paper's
+    findings with the number of realisations in which it holds and its value (mean +- se)."""
+
+    def pm(key, spec):
+        st = ens.scalar(key)
+        if not math.isfinite(st["mean"]):
+            return "n/a"
+        return format(st["mean"], spec) + (f" +- {format(st['se'], spec)}" if math.isfinite(st["se"]) else "")
+
+    variants = sorted({k.split(".")[2] for k in ens.scalars if k.startswith("dilatancy.variants.")})
+    lines = [f"{ens.n} realisations ({', '.join(ens.labels)}); mean +- standard error", "",
+             "| quantity | value |", "|---|---|"]  # fmt: skip
+    for name, key, spec in MARKDOWN_ROWS:
+        for v in variants if "{v}" in name else [None]:
+            keys = key if isinstance(key, tuple) else (key,)
+            keys = [k.format(v=v) for k in keys]
+            lines.append(f"| {name.format(v=v)} | " + " / ".join(pm(k, spec) for k in keys) + " |")
+    lines += ["", "| finding | holds in | value | definition |", "|---|---|---|---|"]
+    for cname, c in ens.claims.items():
+        val = (
+            "n/a"
+            if not math.isfinite(c["value_mean"])
+            else f"{c['value_mean']:.3g}"
+            + (f" +- {c['value_se']:.2g}" if math.isfinite(c["value_se"]) else "")
+        )
+        lines.append(f"| {cname} | {c['holds_in']}/{c['decided']} | {val} | {c['definition']} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_ensemble(ens: Ensemble, out: Path, stem: str = "ensemble") -> list[Path]:
     """Write ``<stem>.json`` (:meth:`Ensemble.as_dict`), ``<stem>.csv`` (one row per summary number:
-    key, n, mean, se, sd; then the claims as key, decided, fraction, value_mean, value_se) and
+    key, n, mean, se, sd; then the claims as key, decided, fraction, value_mean, value_se), ``<stem>.md``
+    (:func:`ensemble_markdown`) and
     ``<stem>_curves.csv`` (shear_strain, then <column>_mean, <column>_se; angles in DEGREES) into
     ``out``; returns the paths."""
     out = Path(out)
@@ -372,7 +429,9 @@ def write_ensemble(ens: Ensemble, out: Path, stem: str = "ensemble") -> list[Pat
                     for f in ("fraction", "value_mean", "value_se")
                 ]
             )
-    paths = [pj, pc]
+    pm = out / f"{stem}.md"
+    pm.write_text(ensemble_markdown(ens))
+    paths = [pj, pc, pm]
     if ens.grid.size:
         angles = {"theta_sigma", "theta_strain_rate_window", "theta_a", "theta_n", "theta_t"}
         pk = out / f"{stem}_curves.csv"

@@ -17,7 +17,7 @@ Output layout (``DIR``, default ``<run stem>_analysis`` beside the first run fil
   ``DIR/summary.json`` holding ``{"runs": {label: summary}}``; ``DIR/initial_state.md`` with one column
   per run and per ensemble;
 - realisations (complete runs whose resolved configs agree but for ``seed`` and ``name``,
-  :func:`realisation_ensembles`): ``DIR/ensemble.json``, ``DIR/ensemble.csv``,
+  :func:`realisation_ensembles`): ``DIR/ensemble.json``, ``DIR/ensemble.csv``, ``DIR/ensemble.md``,
   ``DIR/ensemble_curves.csv``, the band figures in ``DIR/ensemble/`` and ``"ensemble"`` in
   ``DIR/summary.json``; runs of several settings give one ``DIR/ensemble_<label>/`` per group of two or
   more and ``"ensembles"``; unlike runs are never averaged (the printout says how they differ).
