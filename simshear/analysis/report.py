@@ -1416,7 +1416,8 @@ def _ensemble_lines(label: str, ens: Ensemble) -> list[str]:
     out.append(
         f"  at gamma = 0: e = {_pm(S('initial_state.void_ratio'), '.4f')}, K0 = {_pm(S('initial_state.k0_circle'), '.3f')} "
         f"(circle), {_pm(S('initial_state.k0_walls'), '.3f')} (walls); q/p = {_pm(S('initial_state.stress_ratio'), '.3f')}; "
-        f"a = {_pm(S('initial_state.a'), '.3f')} @ {_pm(S('initial_state.theta_a_deg'), '.1f')} deg; "
+        f"a = {_pm(S('initial_state.a'), '.3f')} @ {_pm(S('initial_state.theta_a_deg'), '.1f')} deg "
+        f"(axial mean, resultant length R = {S('initial_state.theta_a_deg').get('R', math.nan):.2f}); "
         f"z = {_pm(S('initial_state.coordination_number'), '.2f')}"
     )
     fr = ens.fractions.get("peaks.stress_ratio.found", {}).get("fraction", math.nan)
