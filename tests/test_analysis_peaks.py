@@ -65,6 +65,20 @@ def test_small_early_wiggle_is_not_the_peak():
     assert p.found and p.first_x == pytest.approx(0.03, abs=0.002)
 
 
+def test_early_transient_near_zero_is_not_the_peak():
+    """A stress ratio that wobbles about 0 at the start (one period of 0.04 sin over gamma < 0.02: a
+    maximum of 0.04, then a drop of 0.08) before it rises to its real peak of about 0.40 and softens:
+    the transient is below half the maximum, so it is not a peak strength."""
+    rise = 0.40 / (1.0 + np.exp(-(G - 0.028) / 0.002))
+    dip = 0.08 * np.exp(-(((G - 0.06) / 0.012) ** 2))
+    wobble = np.where(G < 0.02, 0.04 * np.sin(2 * np.pi * G / 0.02), 0.0)
+    y = rise - dip + wobble
+    p = find_peaks(G, y)
+    assert p.found and 0.03 < p.first_x < 0.045 and p.first_y > 0.35
+    raw = find_peaks(G, y, min_height_fraction=0.0)  # without the height criterion it would be taken
+    assert raw.found and raw.first_x < 0.01
+
+
 def test_smoother_and_window():
     assert peak_window(G) == pytest.approx(0.01)
     assert peak_window(np.linspace(0, 0.01, 11)) == pytest.approx(0.005)  # half the range at most

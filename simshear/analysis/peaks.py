@@ -12,7 +12,11 @@ first peak is found as follows (:func:`find_peaks`):
    to the few large jumps of a DEM curve);
 3. first peak: the first interior local maximum of the smoothed curve after which it falls by at least
    ``drop`` before it exceeds that maximum again (a maximum with that right-hand prominence), where
-   drop = max(``drop_factor`` x sigma, ``min_drop_fraction`` x the maximum), defaults 3 and 0.05.
+   drop = max(``drop_factor`` x sigma, ``min_drop_fraction`` x the maximum), defaults 3 and 0.05,
+   and which reaches at least ``min_height_fraction`` (default 0.5) of the smoothed curve's global
+   maximum: an earlier, lower maximum is a transient of the start, not a peak strength (the loose
+   test's top-wall tau/sigma wobbles about 0 for the first percent of strain, with drops of 0.05 at
+   values near 0, and then rises to 0.17-0.20).
 
 Why both: the fluctuations of a DEM stress ratio are correlated over strain ("red"), so their size
 depends on the scale looked at. In the dense test (seeds 1-4) q/p scatters by 0.002-0.003 from one
@@ -39,6 +43,7 @@ __all__ = ["Peaks", "find_peaks", "local_quadratic_smooth", "peak_window"]
 
 DROP_FACTOR = 3.0
 MIN_DROP_FRACTION = 0.05
+MIN_HEIGHT_FRACTION = 0.5
 
 
 def peak_window(x) -> float:
@@ -114,13 +119,13 @@ class Peaks:
 
 def find_peaks(
     x, y, window: float | None = None, drop_factor: float = DROP_FACTOR,
-    min_drop_fraction: float = MIN_DROP_FRACTION,
+    min_drop_fraction: float = MIN_DROP_FRACTION, min_height_fraction: float = MIN_HEIGHT_FRACTION,
 ) -> Peaks:  # fmt: skip
     """First peak (module docstring) and global maximum of y (T,) over x (T,) (non-decreasing, e.g. the
     shear strain). ``window`` in the unit of x (default :func:`peak_window`); a maximum v is a peak
     when the smoothed curve then falls by max(``drop_factor`` x noise sigma, ``min_drop_fraction`` x |v|)
-    before exceeding v again. ``drop`` in the result is the 3-sigma part (the fraction part depends
-    on the peak)."""
+    before exceeding v again, and v >= ``min_height_fraction`` x the smoothed global maximum (when that
+    is positive). ``drop`` in the result is the 3-sigma part (the fraction part depends on the peak)."""
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     nan = math.nan
@@ -138,8 +143,10 @@ def find_peaks(
     if math.isfinite(drop):
         idx = np.flatnonzero(ok)
         v = ys[idx]
+        top = float(np.max(v)) if v.size else nan
+        floor = min_height_fraction * top if top > 0 else -np.inf
         for m in range(1, v.size - 1):
-            if not (v[m] >= v[m - 1] and v[m] > v[m + 1]):
+            if not (v[m] >= v[m - 1] and v[m] > v[m + 1]) or v[m] < floor:
                 continue
             after = v[m + 1 :]
             above = np.flatnonzero(after > v[m])

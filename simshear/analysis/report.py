@@ -942,8 +942,9 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
         "peaks": {
             "stress_ratio": pk.as_dict(),
             "boundary_stress_ratio": pkb.as_dict(),
-            "how": "first peak: first local maximum of a local-quadratic smooth (window in gamma) after "
-            "which the smooth falls by max(3 x noise sigma, 5% of the maximum) before exceeding it again; "
+            "how": "first peak: first local maximum of a local-quadratic smooth (window in gamma), at least "
+            "half the smooth's global maximum, after which the smooth falls by max(3 x noise sigma, 5% of "
+            "the maximum) before exceeding it again; "
             "first_y is the smoothed value, first_y_raw the record's; max: the raw global maximum "
             "(simshear.analysis.peaks)",
         },
