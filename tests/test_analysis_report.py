@@ -31,7 +31,7 @@ COLUMNS = [
     "dilatancy_rate", "coordination_number",
 ]  # fmt: skip
 SUMMARY_KEYS = [
-    "peak_stress_ratio", "shear_strain_at_peak", "critical_stress_ratio", "max_dilatancy_rate", "mae_eq14",
+    "max_stress_ratio", "shear_strain_at_max_stress_ratio", "critical_stress_ratio", "max_dilatancy_rate", "mae_eq14",
     "mae_eq16", "mae_eq21", "mae_eq22", "energy_balance_error_relative",
 ]  # fmt: skip
 
@@ -189,10 +189,12 @@ def test_interrupted_run(tiny_run, tmp_path):
 
 
 def test_known_stress_history_end_to_end(tiny_run, tmp_path):
-    """Replace the stress and volumetric strain of a real run file by a known history and read the
-    columns back from series.csv: theta_sigma, q/p and the dilatancy rate must come out exactly."""
+    """Replace the stress, the volumetric strain and the circle strain rate of a real run file by a known
+    history and read the columns back from series.csv: theta_sigma, q/p, the walls' and the circle's
+    dilatancy rates and the strain direction must come out exactly."""
     syn = tmp_path / "syn.h5"
     shutil.copy(tiny_run, syn)
+    c, g = -0.2, 0.05  # circle strain rate [1/s]: eps_v_dot = c, shear g (compression +)
     with h5py.File(syn, "r+") as f:
         gamma = f["observables/shear_strain/value"][()]
         T = gamma.size
@@ -200,13 +202,25 @@ def test_known_stress_history_end_to_end(tiny_run, tmp_path):
         ratio = np.linspace(0.1, 0.4, T)
         f["observables/stress/value"][...] = tensor_from_invariants(1.3e5, ratio * 1.3e5, theta)
         f["observables/volumetric_strain/value"][...] = -0.3 * gamma  # steady dilation
+        f["observables/strain_rate/value"][...] = np.array([[0.0, -g / 2], [-g / 2, c]])
     res = report.analyze_runs([syn], tmp_path / "o", parts=("series", "dilatancy"))
     _, data = _read_csv(tmp_path / "o" / "series.csv")
     np.testing.assert_allclose(data["theta_sigma"], np.degrees(theta), atol=1e-9)
     np.testing.assert_allclose(data["stress_ratio"], ratio, rtol=1e-12)
-    # d eps_s = sqrt(d gamma^2 + d eps_v^2), so d eps_v / d eps_s = -0.3 / sqrt(1.09) everywhere
-    np.testing.assert_allclose(data["dilatancy_rate"], -0.3 / math.sqrt(1.09), rtol=1e-6)
-    assert res.runs[0].summary["peak_stress_ratio"] == pytest.approx(0.4)
+    # walls: d eps_s = sqrt(d gamma^2 + d eps_v^2), so d eps_v / d eps_s = -0.3 / sqrt(1.09) everywhere
+    np.testing.assert_allclose(data["dilatancy_rate_boundary_total"], -0.3 / math.sqrt(1.09), rtol=1e-6)
+    # circle, total strains: a constant rate tensor integrates to eps_v = c t, eps_s = sqrt(c^2 + g^2) t
+    np.testing.assert_allclose(data["dilatancy_rate_circle_total"], c / math.hypot(c, g), rtol=1e-6)
+    # its major direction: 0.5 atan2(-2 e_xy, e_yy - e_xx) = 0.5 atan2(g, c)
+    np.testing.assert_allclose(data["theta_eps_circle_total"], np.degrees(0.5 * math.atan2(g, c)), atol=1e-9)
+    s = res.runs[0].summary
+    assert s["max_stress_ratio"] == pytest.approx(0.4)
+    assert s["dilatancy"]["default"] == "circle_plastic"
+    np.testing.assert_allclose(data["dilatancy_rate"], data["dilatancy_rate_circle_plastic"], rtol=0)
+    # plastic = total - elastic: the elastic part of a rising q/p at fixed p is a shear strain only,
+    # so the plastic rate differs from the total one and eps_v is unchanged (dp = 0)
+    np.testing.assert_allclose(data["eps_v_circle_plastic"], data["eps_v_circle_total"], atol=1e-15)
+    assert not np.allclose(data["eps_s_circle_plastic"], data["eps_s_circle_total"])
 
 
 def test_particles_scene(tmp_path):
@@ -225,3 +239,82 @@ def test_particles_scene(tmp_path):
     assert (tmp_path / "o" / "series.csv").exists()
     assert not (tmp_path / "o" / "fig07_rose_normals.png").exists()
     assert any("supports only series.csv" in line for line in res.lines())
+
+
+def test_circle_strain_agrees_with_the_particle_displacements(tiny_run):
+    """The circle's volumetric strain, integrated from the least-squares strain rate sampled at every
+    record, against an affine fit of the displacements of the same particles between consecutive frames
+    (0.01 of shear strain apart): two independent measures of the circle's deformation. Tolerance 6e-4
+    per interval: the sampled rate misses the velocity fluctuations between records; measured
+    differences are 0.3e-4 to 4e-4 per interval on this run and on the dense runs (seeds 1-4)."""
+    ra = report.analyze_run(tiny_run)
+    run, t = ra.run, ra.table
+    cfg = run.config
+    g, ev = t["shear_strain"], t["eps_v_circle_total"]
+    checked = 0
+    for k in range(run.n_frames - 1):
+        f0, f1 = run.frame(k), run.frame(k + 1)
+        if f1.shear_strain - f0.shear_strain < 0.005:
+            continue
+        x0, x1 = f0.particles["position"], f1.particles["position"]
+        c = report._frame_centre(f0.walls, cfg.specimen.width)
+        sel = np.sum((x0 - c) ** 2, axis=1) <= cfg.measurement.circle_radius**2
+        X = x0[sel] - x0[sel].mean(0)
+        U = (x1 - x0)[sel] - (x1 - x0)[sel].mean(0)
+        F, *_ = np.linalg.lstsq(X, U, rcond=None)  # u = X F: displacement gradient F.T
+        dev_frames = -np.trace(F)  # compression positive
+        i0, i1 = np.argmin(abs(g - f0.shear_strain)), np.argmin(abs(g - f1.shear_strain))
+        assert abs((ev[i1] - ev[i0]) - dev_frames) < 6e-4, (f0.shear_strain, ev[i1] - ev[i0], dev_frames)
+        checked += 1
+    assert checked >= 4
+
+
+def test_wall_stress_series_matches_the_frames(tiny_run):
+    """The recorded wall_stress (first moment of the wall contact forces) equals the same quantity
+    computed from each frame's contacts, and the analysis' boundary q/p is taken from it."""
+    from simshear.analysis.boundary import boundary_average_stress
+    from simshear.analysis.fabric import tangent
+    from simshear.analysis.tensors import stress_ratio
+
+    run = report.read_run(tiny_run)
+    ws, t = run.series["wall_stress"], run.series["time"]
+    with h5py.File(tiny_run, "r") as f:
+        ftimes = f["particles/all/position/time"][()]
+    width = run.config.specimen.width
+    matched = 0
+    for k in range(run.n_frames):
+        i = int(np.argmin(np.abs(t - ftimes[k])))
+        if abs(t[i] - ftimes[k]) > 1e-9:
+            continue
+        fr = run.frame(k)
+        c = fr.contacts
+        w = c["j"] < 0
+        force = c["fn"][w, None] * c["normal"][w] + c["ft"][w, None] * tangent(c["normal"][w])
+        h = fr.walls[3, 0, 1] - fr.walls[0, 0, 1]
+        np.testing.assert_allclose(boundary_average_stress(c["point"][w], force, width * h), ws[i], rtol=1e-9)
+        matched += 1
+    assert matched >= 3
+    ra = report.analyze_run(tiny_run)
+    assert ra.table.meta["boundary_stress_source"].startswith("wall_stress series")
+    np.testing.assert_allclose(ra.table["stress_ratio_boundary"], stress_ratio(ws), rtol=1e-12)
+
+
+def test_a_run_of_one_record(tiny_run, tmp_path):
+    """A run killed right after its first record: the gamma = 0 state is reported, everything that
+    needs a shear is NaN (null in JSON), and no numpy warning escapes."""
+    import warnings
+
+    cut = tmp_path / "one.h5"
+    shutil.copy(tiny_run, cut)
+    with h5py.File(cut, "r+") as f:
+        f["simshear/status"].attrs["state"] = "interrupted"
+        for g in f["observables"].values():
+            for ds in ("step", "time", "value"):
+                g[ds].resize(1, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = report.analyze_runs([cut], tmp_path / "o", parts=("series", "dilatancy"))
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["initial_state"]["shear_strain"] == 0.0 and s["initial_state"]["k0_circle"] > 0
+    assert s["peaks"]["stress_ratio"]["found"] is False and s["mae_eq21"] is None
+    assert res.runs[0].summary["status"]["records"] == 1
