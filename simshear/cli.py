@@ -16,7 +16,7 @@ from typer.exceptions import Abort as TyperAbort
 from typer.exceptions import TyperException
 
 from simshear import __version__
-from simshear.errors import EXIT_INTERRUPTED, EXIT_IO, EXIT_USAGE, ConfigError, SimshearError
+from simshear.errors import EXIT_INTERRUPTED, EXIT_IO, EXIT_USAGE, ConfigError, SimshearError, UsageError
 
 app = typer.Typer(
     add_completion=False,
@@ -226,6 +226,65 @@ def study(
     from simshear.study import run_study
 
     result = run_study(config, knob or [], out, overrides=set_ or [], quiet=quiet, replicas=replicas)
+    for line in result.lines():
+        typer.echo(line)
+
+
+@app.command()
+def render(
+    run_file: Annotated[Path, typer.Argument(metavar="RUN", help="run file (.h5)")],
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="picture: .png, .pdf or .svg [default: <run>_frame<K>.png]"),
+    ] = None,
+    strain: Annotated[
+        float | None, typer.Option("--strain", help="the frame nearest this shear strain")
+    ] = None,
+    frame: Annotated[
+        int | None, typer.Option("--frame", help="frame index (negative from the end) [default: last]")
+    ] = None,
+    movie: Annotated[
+        Path | None, typer.Option("--movie", help="every frame into a movie: .mp4 or .gif")
+    ] = None,
+    fps: Annotated[float, typer.Option("--fps", help="movie frames per second")] = 4.0,
+    force_scale: Annotated[
+        float | None,
+        typer.Option("--force-scale", help="normal force at the top of the colour scale [N/m] [default: run max]"),
+    ] = None,
+) -> None:
+    """Picture of the specimen: disks to scale, contact forces as lines, walls, measurement circle."""
+    from simshear import render as rd
+    from simshear.io.hdf5 import read_run
+
+    run_ = read_run(run_file)
+    results = []
+    if movie is not None:
+        if strain is not None or frame is not None:
+            raise UsageError("--movie draws every frame: --strain and --frame choose one picture")
+        results.append(rd.render_movie(run_, movie, fps=fps, force_scale=force_scale))
+    if out is not None or movie is None:
+        if out is None:
+            from simshear.io.frames import frame_index
+
+            out = Path(f"{run_file.stem}_frame{frame_index(run_, frame=frame, strain=strain)}.png")
+        results.append(rd.render_frame(run_, out, frame=frame, strain=strain, force_scale=force_scale))
+    for r in results:
+        for line in r.lines():
+            typer.echo(line)
+
+
+@app.command()
+def export(
+    run_file: Annotated[Path, typer.Argument(metavar="RUN", help="run file (.h5)")],
+    to: Annotated[str, typer.Option("--to", help="format: vtp (ParaView), xdmf (ParaView), gsd (OVITO)")],
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="output directory [default: <run>_<format>]")
+    ] = None,
+) -> None:
+    """Files that ParaView and OVITO open: every frame's particles, contacts and walls."""
+    from simshear.io.export import export_run
+
+    result = export_run(run_file, to, out)
     for line in result.lines():
         typer.echo(line)
 

@@ -43,3 +43,14 @@ class Interrupted(SimshearError):
     """The run was stopped by SIGINT or SIGTERM after writing a checkpoint."""
 
     exit_code = EXIT_INTERRUPTED
+
+
+class UsageError(SimshearError):
+    """A choice on the command line that cannot be honoured (an unknown format, a frame that does not
+    exist): one line naming the value and what is allowed."""
+
+    exit_code = EXIT_USAGE
+
+
+class MissingExtraError(UsageError):
+    """An optional dependency is not installed; the message names the `pip install` that adds it."""
