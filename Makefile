@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 PYTEST_ARGS ?=
 
-.PHONY: install test test-all test-slow run lint bench clean
+.PHONY: install install-extras install-paraview test test-all test-slow run lint bench clean
 
 # The environment is rebuilt when pyproject.toml changes (the stamp is older than it).
 $(STAMP): pyproject.toml
@@ -16,6 +16,27 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# Optional extras (movies, exports) and the readers that the tests open the exports with. Each step is
+# skipped when already done, so CI and developers can run it every time.
+EXTRAS := $(VENV)/.extras
+$(EXTRAS): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,render,export,readers]'
+	touch $(EXTRAS)
+
+install-extras: $(EXTRAS)
+
+# ParaView's pvpython (Debian), and Xvfb: Debian's pvpython renders through GLX only, so offscreen
+# rendering still needs an X display. Needs root (CI runs as root); elsewhere it says what to run.
+install-paraview:
+	@if command -v pvpython >/dev/null && command -v xvfb-run >/dev/null; then \
+	  echo "pvpython and xvfb-run present"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
+	    paraview python3-paraview xvfb xauth; \
+	else \
+	  echo "install-paraview: not root; run: sudo apt-get install --no-install-recommends paraview python3-paraview xvfb xauth"; \
+	fi
 
 # Fast suite (a few minutes on 2 cores); slow validation runs are marked `slow`.
 test: $(STAMP)

@@ -1050,6 +1050,7 @@ def write_figures(
     overlaid Figs 4, 10, 12, 13 in ``out`` and each run's Figs 5, 7-9, 11 in ``out/<label>/``.
     """
     from simshear.analysis import figures as F
+    from simshear.render import specimen_pictures
 
     out = Path(out)
     shear = [ra for ra in analyses if ra.table is not None]
@@ -1145,6 +1146,7 @@ def write_figures(
                 ),
                 d / "fig09_rose_tangential_forces",
             )
+            paths.extend(specimen_pictures(ra.run, [rf[1] for rf in ra.rose_fabrics], d, formats))
         if "fabric" in parts:
             m = _fabric_rows(t)
             g = t["shear_strain"][m]
