@@ -249,7 +249,9 @@ def render(
     fps: Annotated[float, typer.Option("--fps", help="movie frames per second")] = 4.0,
     force_scale: Annotated[
         float | None,
-        typer.Option("--force-scale", help="normal force at the top of the colour scale [N/m] [default: run max]"),
+        typer.Option(
+            "--force-scale", help="normal force at the top of the colour scale [N/m] [default: run max]"
+        ),
     ] = None,
 ) -> None:
     """Picture of the specimen: disks to scale, contact forces as lines, walls, measurement circle."""

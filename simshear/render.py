@@ -57,7 +57,8 @@ MOVIE_FORMATS = ("mp4", "gif")
 # need not rescale the frames of a movie.
 FIGSIZE_IN = (6.4, 5.12)
 DPI = 125
-CMAP = "magma_r"  # weak contacts pale on the pale disks, strong chains dark: reads like a photoelastic picture
+# weak contacts pale on the pale disks, strong chains dark: reads like a photoelastic picture
+CMAP = "magma_r"
 # Line width of the strongest contact as a fraction of the mean disk diameter (a chain stays inside its
 # disks), and the thinnest line drawn [pt] so that weak contacts remain visible as hairlines.
 MAX_WIDTH_OF_DIAMETER = 0.55
@@ -129,7 +130,9 @@ def run_extent(run: Run, margin: float = 0.03) -> tuple[float, float, float, flo
     with h5py.File(run.path, "r") as f:
         pos = f["particles/all/position/value"][()]
         rad = f["particles/all/radius/value"][()]
-        walls = f["simshear/walls/endpoints"][()] if "simshear/walls/endpoints" in f else np.zeros((0, 0, 2, 2))
+        walls = (
+            f["simshear/walls/endpoints"][()] if "simshear/walls/endpoints" in f else np.zeros((0, 0, 2, 2))
+        )
     lo = np.min(pos - rad[..., None], axis=(0, 1))
     hi = np.max(pos + rad[..., None], axis=(0, 1))
     if walls.size:
@@ -218,7 +221,9 @@ class SpecimenPicture:
         order = np.argsort(fn)  # strongest on top
         self.contacts.set_segments(view.segments[order])
         self.contacts.set_array(fn[order])
-        self.contacts.set_linewidths(np.maximum(MIN_WIDTH_PT, self.max_width_pt * fn[order] / self.force_scale))
+        self.contacts.set_linewidths(
+            np.maximum(MIN_WIDTH_PT, self.max_width_pt * fn[order] / self.force_scale)
+        )
         self.sliding.set_offsets(view.points[view.sliding] if view.sliding.any() else np.zeros((0, 2)))
         self.walls.set_segments(view.walls)
         if view.circle is not None:
@@ -271,7 +276,9 @@ class RenderResult:
 def _suffix(path: Path, allowed: Sequence[str], what: str) -> str:
     ext = Path(path).suffix.lower().lstrip(".")
     if ext not in allowed:
-        raise UsageError(f"{what} {path}: unknown format {ext or '(none)'!r}; allowed: .{', .'.join(allowed)}")
+        raise UsageError(
+            f"{what} {path}: unknown format {ext or '(none)'!r}; allowed: .{', .'.join(allowed)}"
+        )
     return ext
 
 
@@ -328,9 +335,15 @@ def specimen_pictures(
     for k in dict.fromkeys(int(k) for k in frames):
         view = frame_view(run, k)
         pic.draw(view)
-        stem = f"specimen_gamma{view.shear_strain:.3f}" if np.isfinite(view.shear_strain) else f"specimen_frame{k}"
+        stem = (
+            f"specimen_gamma{view.shear_strain:.3f}"
+            if np.isfinite(view.shear_strain)
+            else f"specimen_frame{k}"
+        )
         for fmt in formats:
-            paths.append(pic.save(out_dir / f"{stem}.{_suffix(Path('x.' + fmt), PICTURE_FORMATS, '--format')}"))
+            paths.append(
+                pic.save(out_dir / f"{stem}.{_suffix(Path('x.' + fmt), PICTURE_FORMATS, '--format')}")
+            )
     return paths
 
 
@@ -351,7 +364,9 @@ def _movie_writer(out: Path, ext: str, fps: float):
             "--movie .mp4 needs imageio-ffmpeg: pip install 'simshear[render]' (or write a .gif)"
         ) from None
     # quality 8 of 10 (libx264's crf about 18): force lines stay sharp at this size
-    return imageio.get_writer(out, fps=fps, codec="libx264", quality=8, pixelformat="yuv420p", macro_block_size=16)
+    return imageio.get_writer(
+        out, fps=fps, codec="libx264", quality=8, pixelformat="yuv420p", macro_block_size=16
+    )
 
 
 def render_movie(

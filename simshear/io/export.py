@@ -186,10 +186,15 @@ def export_vtp(run: Run, out: Path) -> list[Path]:
         n = len(p["radius"])
         parts = {
             "particles": _polydata(
-                _xyz(p["position"]), np.arange(n), "verts",
+                _xyz(p["position"]),
+                np.arange(n),
+                "verts",
                 point_data={
-                    "radius": p["radius"], "v": _xyz(p["velocity"]), "omega": _spin(p["angular_velocity"]),
-                    "rotation": p["rotation"], "id": np.arange(n, dtype=np.int64),
+                    "radius": p["radius"],
+                    "v": _xyz(p["velocity"]),
+                    "omega": _spin(p["angular_velocity"]),
+                    "rotation": p["rotation"],
+                    "id": np.arange(n, dtype=np.int64),
                 },
             ),  # fmt: skip
         }
@@ -243,7 +248,9 @@ def _hdf_item(file_ref: str, dataset: h5py.Dataset) -> ET.Element:
 def _slab(file_ref: str, dataset: h5py.Dataset, start, count) -> ET.Element:
     """A HyperSlab DataItem selecting ``count`` items from ``start`` (one entry per axis, stride 1)."""
     rank = len(dataset.shape)
-    slab = ET.Element("DataItem", ItemType="HyperSlab", Dimensions=" ".join(map(str, count)), Type="HyperSlab")
+    slab = ET.Element(
+        "DataItem", ItemType="HyperSlab", Dimensions=" ".join(map(str, count)), Type="HyperSlab"
+    )
     sel = ET.SubElement(slab, "DataItem", Dimensions=f"3 {rank}", Format="XML", NumberType="Int")
     sel.text = " ".join(map(str, [*start, *([1] * rank), *count]))
     slab.append(_hdf_item(file_ref, dataset))
@@ -280,7 +287,9 @@ def export_xdmf(run: Run, out: Path) -> list[Path]:
             tv = repr(float(times[k]))
             g = ET.SubElement(colls["particles"], "Grid", Name=f"particles_{k}", GridType="Uniform")
             ET.SubElement(g, "Time", Value=tv)
-            ET.SubElement(g, "Topology", TopologyType="Polyvertex", NumberOfElements=str(N), NodesPerElement="1")
+            ET.SubElement(
+                g, "Topology", TopologyType="Polyvertex", NumberOfElements=str(N), NodesPerElement="1"
+            )
             ET.SubElement(g, "Geometry", GeometryType="XY").append(_slab(ref, pos, (k, 0, 0), (1, N, 2)))
             _attribute(g, "radius", "Scalar", _slab(ref, rad, (k, 0), (1, N)))
             _attribute(g, "velocity", "Vector", _slab(ref, vel, (k, 0, 0), (1, N, 2)))
@@ -291,8 +300,12 @@ def export_xdmf(run: Run, out: Path) -> list[Path]:
             if m > 0:  # a grid of no points is not valid XDMF: that frame has no contacts entry
                 g = ET.SubElement(colls["contacts"], "Grid", Name=f"contacts_{k}", GridType="Uniform")
                 ET.SubElement(g, "Time", Value=tv)
-                ET.SubElement(g, "Topology", TopologyType="Polyvertex", NumberOfElements=str(m), NodesPerElement="1")
-                ET.SubElement(g, "Geometry", GeometryType="XY").append(_slab(ref, con["point"], (lo, 0), (m, 2)))
+                ET.SubElement(
+                    g, "Topology", TopologyType="Polyvertex", NumberOfElements=str(m), NodesPerElement="1"
+                )
+                ET.SubElement(g, "Geometry", GeometryType="XY").append(
+                    _slab(ref, con["point"], (lo, 0), (m, 2))
+                )
                 for name in ("fn", "ft", "overlap"):
                     _attribute(g, name, "Scalar", _slab(ref, con[name], (lo,), (m,)))
                 _attribute(g, "normal", "Vector", _slab(ref, con["normal"], (lo, 0), (m, 2)))

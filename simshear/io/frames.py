@@ -41,7 +41,9 @@ def frame_index(run: Run, frame: int | None = None, strain: float | None = None)
         raise UsageError("--frame and --strain choose the same thing: give one of them")
     if frame is not None:
         if not -n <= frame < n:
-            raise UsageError(f"--frame {frame}: the run has {n} frames; allowed: 0 to {n - 1} (or -{n} to -1)")
+            raise UsageError(
+                f"--frame {frame}: the run has {n} frames; allowed: 0 to {n - 1} (or -{n} to -1)"
+            )
         return frame % n
     if strain is None:
         return n - 1
@@ -50,7 +52,9 @@ def frame_index(run: Run, frame: int | None = None, strain: float | None = None)
     gammas = run.frame_strains()
     ok = np.isfinite(gammas)
     if not ok.any():
-        raise UsageError(f"--strain {strain}: this run's frames have no shear strain; use --frame 0 to {n - 1}")
+        raise UsageError(
+            f"--strain {strain}: this run's frames have no shear strain; use --frame 0 to {n - 1}"
+        )
     g = gammas[ok]
     spacing = float(np.median(np.diff(np.sort(g)))) if g.size > 1 else 0.0
     tol = max(0.5 * spacing, 1e-6)

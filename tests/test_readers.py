@@ -1,0 +1,164 @@
+"""The exports opened by the programs people use: OVITO's Python module reads the GSD and VTP files,
+ParaView's pvpython opens the .pvd and the .xmf and renders them. Each test skips, with the reason,
+where its reader is not installed (`make install-extras install-paraview` installs both; CI does)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from simshear.io.export import export_run, gsd_box
+from simshear.io.hdf5 import read_run
+
+ROOT = Path(__file__).resolve().parents[1]
+HAS_OVITO = importlib.util.find_spec("ovito") is not None
+HAS_GSD = importlib.util.find_spec("gsd") is not None
+HAS_VTK = importlib.util.find_spec("vtk") is not None
+PVPYTHON = shutil.which("pvpython")
+XVFB = shutil.which("xvfb-run")
+# Debian's pvpython renders through GLX only: without an X display it segfaults even with
+# --force-offscreen-rendering, so it runs under xvfb-run unless a display exists.
+PV_REASON = (
+    "ParaView's pvpython not installed (make install-paraview: Debian paraview python3-paraview)"
+    if PVPYTHON is None
+    else "no X display and no xvfb-run for pvpython (Debian xvfb xauth)"
+    if not (os.environ.get("DISPLAY") or XVFB)
+    else ""
+)
+FLOAT32 = 1e-7  # m: positions of at most 0.3 m in single precision
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run") / "tiny.h5"
+    subprocess.run(
+        [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out), "--quiet"],
+        check=True,
+        cwd=ROOT,
+    )
+    return out
+
+
+@pytest.mark.skipif(not HAS_OVITO, reason="ovito not installed (pip install 'simshear[readers]')")
+@pytest.mark.skipif(not HAS_GSD, reason="gsd not installed (pip install 'simshear[export]')")
+def test_ovito_reads_the_gsd_export(tiny_run, tmp_path):
+    from ovito.io import import_file
+
+    run = read_run(tiny_run)
+    res = export_run(run, "gsd", tmp_path)
+    pipeline = import_file(str(res.paths[0]))
+    assert pipeline.source.num_frames == run.n_frames
+    k = 2
+    fr = run.frame(k)
+    data = pipeline.compute(k)
+    box, centre = gsd_box(run, fr)
+    n = len(fr.particles["radius"])
+    assert data.particles.count == n
+    np.testing.assert_allclose(data.particles["Radius"], fr.particles["radius"], rtol=1e-6)
+    pos = np.asarray(data.particles.positions)
+    np.testing.assert_allclose(pos[:, :2] + centre, fr.particles["position"], atol=FLOAT32)
+    np.testing.assert_allclose(
+        data.particles["Velocity"][:, :2], fr.particles["velocity"], rtol=1e-6, atol=1e-9
+    )
+    # OVITO's cell is the sheared specimen: a1 = (Lx, 0), a2 = (xy Ly, Ly)
+    cell = np.asarray(data.cell[...])
+    assert data.cell.is2D
+    np.testing.assert_allclose(cell[:2, 0], [box[0], 0.0], atol=1e-9)
+    np.testing.assert_allclose(cell[:2, 1], [box[3] * box[1], box[1]], atol=1e-9)
+    pp = fr.contacts["j"] >= 0
+    assert data.particles.bonds.count == int(pp.sum())
+    np.testing.assert_allclose(data.particles.bonds["fn"], fr.contacts["fn"][pp], rtol=1e-6)
+    assert data.attributes["simshear/shear_strain"] == pytest.approx(fr.shear_strain)
+
+
+@pytest.mark.skipif(not HAS_OVITO, reason="ovito not installed (pip install 'simshear[readers]')")
+@pytest.mark.skipif(not HAS_VTK, reason="vtk not installed (pip install 'simshear[export]')")
+def test_ovito_reads_the_vtp_particles(tiny_run, tmp_path):
+    from ovito.io import import_file
+
+    run = read_run(tiny_run)
+    export_run(run, "vtp", tmp_path)
+    pipeline = import_file(str(tmp_path / "particles_*.vtp"))  # the sequence of frames, as in the README
+    assert pipeline.source.num_frames == run.n_frames
+    k = run.n_frames - 1
+    fr = run.frame(k)
+    data = pipeline.compute(k)
+    assert data.particles.count == len(fr.particles["radius"])
+    np.testing.assert_allclose(data.particles["Radius"], fr.particles["radius"], rtol=1e-6)
+    np.testing.assert_allclose(
+        np.asarray(data.particles.positions)[:, :2], fr.particles["position"], atol=FLOAT32
+    )
+    # "v" and "omega" are the names OVITO maps to its Velocity and Angular Velocity properties
+    np.testing.assert_allclose(
+        data.particles["Velocity"][:, :2], fr.particles["velocity"], rtol=1e-6, atol=1e-9
+    )
+    np.testing.assert_allclose(
+        data.particles["Angular Velocity"][:, 2], fr.particles["angular_velocity"], rtol=1e-6, atol=1e-6
+    )
+
+
+def _pvpython(path: Path, kind: str, shot: Path) -> dict:
+    cmd = [
+        PVPYTHON,
+        "--force-offscreen-rendering",
+        str(ROOT / "tests/readers/pv_probe.py"),
+        str(path),
+        kind,
+        str(shot),
+    ]
+    if not os.environ.get("DISPLAY"):
+        cmd = [XVFB, "-a", *cmd]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("PROBE ")]
+    assert lines, f"pvpython failed (exit {r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+    return json.loads(lines[-1][len("PROBE ") :])
+
+
+def _not_blank(shot: Path) -> None:
+    img = imread(shot)[..., :3]
+    assert img.shape[:2] == (300, 400)
+    background = np.all(np.isclose(img, img[0, 0]), axis=2)
+    assert 0.01 < 1 - background.mean() < 0.9, "the screenshot shows nothing but the background"
+
+
+@pytest.mark.skipif(bool(PV_REASON), reason=PV_REASON or "-")
+@pytest.mark.skipif(not HAS_VTK, reason="vtk not installed (pip install 'simshear[export]')")
+def test_paraview_opens_the_pvd(tiny_run, tmp_path):
+    run = read_run(tiny_run)
+    res = export_run(run, "vtp", tmp_path / "v")
+    got = _pvpython(res.paths[0], "pvd", tmp_path / "pvd.png")
+    times = [run.frame(k).time for k in range(run.n_frames)]
+    np.testing.assert_allclose(got["times"], times)
+    fr = run.frame(0)
+    particles, contacts, walls = (got["blocks"][str(i)] for i in range(3))  # parts 0, 1, 2 of the .pvd
+    assert particles["points"] == particles["cells"] == len(fr.particles["radius"])
+    assert {"radius", "v", "omega"} <= set(particles["point_arrays"])
+    assert contacts["cells"] == len(fr.contacts["i"]) and {"fn", "ft", "force"} <= set(
+        contacts["cell_arrays"]
+    )
+    assert walls["cells"] == len(fr.walls)
+    _not_blank(tmp_path / "pvd.png")
+
+
+@pytest.mark.skipif(bool(PV_REASON), reason=PV_REASON or "-")
+def test_paraview_opens_the_xdmf_in_place(tiny_run, tmp_path):
+    run = read_run(tiny_run)
+    res = export_run(run, "xdmf", tmp_path / "x")
+    got = _pvpython(res.paths[0], "xdmf", tmp_path / "xdmf.png")
+    np.testing.assert_allclose(got["times"], [run.frame(k).time for k in range(run.n_frames)])
+    fr = run.frame(0)
+    b = got["blocks"]
+    assert b["particles"]["points"] == len(fr.particles["radius"])
+    assert {"radius", "velocity", "angular_velocity"} <= set(b["particles"]["point_arrays"])
+    assert b["contacts"]["points"] == len(fr.contacts["i"])
+    assert b["walls"]["cells"] == len(fr.walls)
+    _not_blank(tmp_path / "xdmf.png")
