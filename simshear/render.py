@@ -89,8 +89,9 @@ class FrameView:
     circle: tuple[np.ndarray, float] | None = None
 
 
-def frame_view(run: Run, k: int, frame: Frame | None = None) -> FrameView:
-    """The :class:`FrameView` of frame ``k`` of ``run`` (``frame``: that frame, if already read)."""
+def frame_view(run: Run, k: int, frame: Frame | None = None, config=None) -> FrameView:
+    """The :class:`FrameView` of frame ``k`` of ``run`` (``frame``: that frame, if already read;
+    ``config``: ``run.config``, if already parsed)."""
     fr = run.frame(k) if frame is None else frame
     pos = np.asarray(fr.particles["position"], dtype=np.float64)
     c = fr.contacts
@@ -111,7 +112,7 @@ def frame_view(run: Run, k: int, frame: Frame | None = None) -> FrameView:
         sliding=np.asarray(c["sliding"], dtype=bool),
         points=point,
         walls=np.asarray(fr.walls, dtype=np.float64),
-        circle=measurement_circle(run, fr.walls),
+        circle=measurement_circle(run, fr.walls, config),
     )
 
 
@@ -331,9 +332,10 @@ def specimen_pictures(
     if run.n_frames == 0 or not frames:
         return []
     pic = _picture(run, None)
+    cfg = run.config
     paths = []
     for k in dict.fromkeys(int(k) for k in frames):
-        view = frame_view(run, k)
+        view = frame_view(run, k, config=cfg)
         pic.draw(view)
         stem = (
             f"specimen_gamma{view.shear_strain:.3f}"
@@ -392,9 +394,10 @@ def render_movie(
     strains = []
     try:
         pic = _picture(run, force_scale)
+        cfg = run.config
         t1 = time.perf_counter()
         for k in range(n):
-            view = frame_view(run, k)
+            view = frame_view(run, k, config=cfg)
             pic.draw(view)
             writer.append_data(pic.rgb())
             strains.append(view.shear_strain)

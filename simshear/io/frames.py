@@ -79,10 +79,11 @@ def specimen_corners(endpoints: np.ndarray, width: float) -> np.ndarray:
     return corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]), float(width))
 
 
-def measurement_circle(run: Run, endpoints: np.ndarray) -> tuple[np.ndarray, float] | None:
+def measurement_circle(run: Run, endpoints: np.ndarray, config=None) -> tuple[np.ndarray, float] | None:
     """(centre (2,) [m], radius [m]) of the measurement circle in a frame of a simple-shear run: at the
-    specimen's centre, as the scene measures it; None for other scenes."""
+    specimen's centre, as the scene measures it; None for other scenes. ``config``: ``run.config`` if
+    already parsed (parsing it costs milliseconds, a movie asks once per frame)."""
     if run.scene != "simple_shear" or np.asarray(endpoints).shape[0] < 4:
         return None
-    cfg = run.config
+    cfg = run.config if config is None else config
     return specimen_corners(endpoints, cfg.specimen.width).mean(axis=0), float(cfg.measurement.circle_radius)
