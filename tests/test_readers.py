@@ -123,9 +123,9 @@ def _pvpython(path: Path, kind: str, shot: Path) -> dict:
     return json.loads(lines[-1][len("PROBE ") :])
 
 
-def _not_blank(shot: Path) -> None:
+def _not_blank(shot: Path, shape=(300, 400)) -> None:
     img = imread(shot)[..., :3]
-    assert img.shape[:2] == (300, 400)
+    assert img.shape[:2] == shape
     background = np.all(np.isclose(img, img[0, 0]), axis=2)
     assert 0.01 < 1 - background.mean() < 0.9, "the screenshot shows nothing but the background"
 
@@ -147,6 +147,20 @@ def test_paraview_opens_the_pvd(tiny_run, tmp_path):
     )
     assert walls["cells"] == len(fr.walls)
     _not_blank(tmp_path / "pvd.png")
+    # the README's script: disks to scale and contacts coloured by fn, written offscreen
+    shot = tmp_path / "specimen.png"
+    cmd = [
+        PVPYTHON,
+        "--force-offscreen-rendering",
+        str(ROOT / "scripts/paraview_specimen.py"),
+        str(res.paths[0]),
+    ]
+    cmd += ["--frame", "2", "--screenshot", str(shot)]
+    r = subprocess.run(
+        cmd if os.environ.get("DISPLAY") else [XVFB, "-a", *cmd], capture_output=True, text=True
+    )
+    assert "wrote" in r.stdout, r.stderr[-2000:]
+    _not_blank(shot, (640, 800))
 
 
 @pytest.mark.skipif(bool(PV_REASON), reason=PV_REASON or "-")
