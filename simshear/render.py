@@ -262,10 +262,12 @@ class RenderResult:
     notes: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
+        g = np.asarray(self.strains, dtype=float)
         if len(self.frames) == 1:
-            head = f"frame {self.frames[0]} (gamma = {self.strains[0]:.4g})"
+            head = f"frame {self.frames[0]}" + (f" (gamma = {g[0]:.4g})" if np.isfinite(g[0]) else "")
         else:
-            head = f"{len(self.frames)} frames (gamma {self.strains[0]:.4g} to {self.strains[-1]:.4g})"
+            span = f" (gamma {g[0]:.4g} to {g[-1]:.4g})" if np.isfinite(g).all() else ""
+            head = f"{len(self.frames)} frames{span}"
         return [
             f"rendered {head} on one scale, f_n up to {self.force_scale:.4g} N/m, "
             f"{self.seconds_per_frame * 1e3:.0f} ms per frame, {self.seconds:.2f} s in all",
