@@ -24,13 +24,13 @@ HAS_OVITO = importlib.util.find_spec("ovito") is not None
 HAS_GSD = importlib.util.find_spec("gsd") is not None
 HAS_VTK = importlib.util.find_spec("vtk") is not None
 PVPYTHON = shutil.which("pvpython")
-XVFB = shutil.which("xvfb-run")
-# Debian's pvpython renders through GLX only: without an X display it segfaults even with
-# --force-offscreen-rendering, so it runs under xvfb-run unless a display exists.
+XVFB = shutil.which("Xvfb")
+# Debian's pvpython renders through GLX only: without an X display it crashes even with
+# --force-offscreen-rendering, so it gets a virtual one (Xvfb) unless a display exists.
 PV_REASON = (
     "ParaView's pvpython not installed (make install-paraview: Debian paraview python3-paraview)"
     if PVPYTHON is None
-    else "no X display and no xvfb-run for pvpython (Debian xvfb xauth)"
+    else "no X display and no Xvfb for pvpython (Debian xvfb)"
     if not (os.environ.get("DISPLAY") or XVFB)
     else ""
 )
@@ -106,20 +106,54 @@ def test_ovito_reads_the_vtp_particles(tiny_run, tmp_path):
     )
 
 
-def _pvpython(path: Path, kind: str, shot: Path) -> dict:
-    cmd = [
-        PVPYTHON,
-        "--force-offscreen-rendering",
-        str(ROOT / "tests/readers/pv_probe.py"),
-        str(path),
-        kind,
-        str(shot),
-    ]
-    if not os.environ.get("DISPLAY"):
-        cmd = [XVFB, "-a", *cmd]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+@pytest.fixture(scope="module")
+def display():
+    """An X display for pvpython: $DISPLAY, or an Xvfb of our own. Xvfb picks a free display number
+    itself and prints it when it is ready (-displayfd): `xvfb-run -a` guesses a number and, with two
+    test workers starting at once, both guessed the same one and pvpython aborted."""
+    if os.environ.get("DISPLAY"):
+        yield os.environ["DISPLAY"]
+        return
+    proc = subprocess.Popen(
+        [XVFB, "-displayfd", "1", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        number = proc.stdout.readline().strip()
+        assert number.isdigit(), f"Xvfb did not start (exit {proc.poll()})"
+        yield f":{number}"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def _pv_run(args: list[str], display: str, attempts: int = 3) -> subprocess.CompletedProcess:
+    """pvpython ARGS on ``display``. Debian's pvpython 5.11 sometimes aborts while creating its GLX
+    window on Xvfb (SIGABRT in vtkXOpenGLRenderWindow::CreateAWindow, before reading anything; 3 of 16
+    runs of this module on a loaded 2-core machine), so a run killed by a signal is tried again, up to
+    ``attempts`` times; a run that exits by itself is returned as it is."""
+    # importing ovito in this process sets QT_PLUGIN_PATH and QT_QPA_PLATFORM for its own Qt: not for
+    # ParaView's
+    env = {k: v for k, v in os.environ.items() if not k.startswith("QT_")} | {"DISPLAY": display}
+    for _ in range(attempts):
+        r = subprocess.run(
+            [PVPYTHON, "--force-offscreen-rendering", *args],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=env,
+        )
+        if r.returncode >= 0 and r.returncode not in (134, 139):  # not killed by SIGABRT / SIGSEGV
+            break
+    return r
+
+
+def _pvpython(path: Path, kind: str, shot: Path, display: str) -> dict:
+    r = _pv_run([str(ROOT / "tests/readers/pv_probe.py"), str(path), kind, str(shot)], display)
     lines = [ln for ln in r.stdout.splitlines() if ln.startswith("PROBE ")]
-    assert lines, f"pvpython failed (exit {r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+    assert lines, f"pvpython failed (exit {r.returncode}):\n{r.stdout[-2000:]}\n{r.stderr[:1500]}"
     return json.loads(lines[-1][len("PROBE ") :])
 
 
@@ -132,10 +166,10 @@ def _not_blank(shot: Path, shape=(300, 400)) -> None:
 
 @pytest.mark.skipif(bool(PV_REASON), reason=PV_REASON or "-")
 @pytest.mark.skipif(not HAS_VTK, reason="vtk not installed (pip install 'simshear[export]')")
-def test_paraview_opens_the_pvd(tiny_run, tmp_path):
+def test_paraview_opens_the_pvd(tiny_run, tmp_path, display):
     run = read_run(tiny_run)
     res = export_run(run, "vtp", tmp_path / "v")
-    got = _pvpython(res.paths[0], "pvd", tmp_path / "pvd.png")
+    got = _pvpython(res.paths[0], "pvd", tmp_path / "pvd.png", display)
     times = [run.frame(k).time for k in range(run.n_frames)]
     np.testing.assert_allclose(got["times"], times)
     fr = run.frame(0)
@@ -149,25 +183,17 @@ def test_paraview_opens_the_pvd(tiny_run, tmp_path):
     _not_blank(tmp_path / "pvd.png")
     # the README's script: disks to scale and contacts coloured by fn, written offscreen
     shot = tmp_path / "specimen.png"
-    cmd = [
-        PVPYTHON,
-        "--force-offscreen-rendering",
-        str(ROOT / "scripts/paraview_specimen.py"),
-        str(res.paths[0]),
-    ]
-    cmd += ["--frame", "2", "--screenshot", str(shot)]
-    r = subprocess.run(
-        cmd if os.environ.get("DISPLAY") else [XVFB, "-a", *cmd], capture_output=True, text=True
-    )
+    script = str(ROOT / "scripts/paraview_specimen.py")
+    r = _pv_run([script, str(res.paths[0]), "--frame", "2", "--screenshot", str(shot)], display)
     assert "wrote" in r.stdout, r.stderr[-2000:]
     _not_blank(shot, (640, 800))
 
 
 @pytest.mark.skipif(bool(PV_REASON), reason=PV_REASON or "-")
-def test_paraview_opens_the_xdmf_in_place(tiny_run, tmp_path):
+def test_paraview_opens_the_xdmf_in_place(tiny_run, tmp_path, display):
     run = read_run(tiny_run)
     res = export_run(run, "xdmf", tmp_path / "x")
-    got = _pvpython(res.paths[0], "xdmf", tmp_path / "xdmf.png")
+    got = _pvpython(res.paths[0], "xdmf", tmp_path / "xdmf.png", display)
     np.testing.assert_allclose(got["times"], [run.frame(k).time for k in range(run.n_frames)])
     fr = run.frame(0)
     b = got["blocks"]
