@@ -29,8 +29,8 @@ install-extras: $(EXTRAS)
 # ParaView's pvpython (Debian), and Xvfb: Debian's pvpython renders through GLX only, so offscreen
 # rendering still needs an X display. Needs root (CI runs as root); elsewhere it says what to run.
 install-paraview:
-	@if command -v pvpython >/dev/null && command -v xvfb-run >/dev/null; then \
-	  echo "pvpython and xvfb-run present"; \
+	@if command -v pvpython >/dev/null && command -v Xvfb >/dev/null; then \
+	  echo "pvpython and Xvfb present"; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
 	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
 	    paraview python3-paraview xvfb xauth; \

@@ -182,3 +182,16 @@ def test_movie_without_imageio_names_the_pip_install(tiny_run, tmp_path, monkeyp
     assert main(["render", str(tiny_run), "--movie", str(tmp_path / "m.mp4")]) == 2
     err = capsys.readouterr().err
     assert "pip install 'simshear[render]'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_analyze_adds_one_specimen_picture_per_requested_strain(tiny_run, tmp_path):
+    from simshear.analysis.report import analyze_runs
+
+    res = analyze_runs([tiny_run], tmp_path / "a", strains=(0.0, 0.021, 0.04))
+    run = read_run(tiny_run)
+    g = run.frame_strains()
+    want = {f"specimen_gamma{g[np.argmin(np.abs(g - s))]:.3f}.png" for s in (0.0, 0.021, 0.04)}
+    assert want == {"specimen_gamma0.000.png", "specimen_gamma0.020.png", "specimen_gamma0.040.png"}
+    got = {p.name for p in (tmp_path / "a").glob("specimen_*.png")}
+    assert got == want
+    assert {tmp_path / "a" / n for n in want} <= set(res.files)  # and reported as written
