@@ -211,3 +211,13 @@ def test_top_wall_drift_against_the_side_walls(tmp_path, motion):
         # the top moves at rate x h; the side wall's point at height h also moves with dh/dt tan(angle),
         # second order in the strain: below 1% of the displacement at gamma 0.01
         assert abs(drift[-1]) < 0.01 * top_dx[-1]
+
+
+def test_deposition_settles_the_gas_then_compresses_it_without_gravity():
+    # one trial at mu 0.3 (measured over seeds 1-4: e 0.262, K0 0.67 from the walls)
+    cfg, eng = _specimen(["specimen.preparation=deposition"], 0.3)
+    assert np.all(eng.gravity == 0.0)  # the shear and the consolidation run without gravity
+    k0, _ = _k0_and_fabric(cfg, eng)
+    assert k0 < 0.9
+    assert eng.walls.force[TOP, 1] / cfg.specimen.width == pytest.approx(130e3, rel=0.01)
+    assert 0.23 < ss.void_ratio(eng, cfg.specimen.width) < 0.30
