@@ -106,47 +106,68 @@ def test_ovito_reads_the_vtp_particles(tiny_run, tmp_path):
     )
 
 
+class _Xvfb:
+    """A private X display: Xvfb picks a free display number itself and prints it when it is ready
+    (-displayfd); `xvfb-run -a` guesses a number and, with two test workers starting at once, both
+    guessed the same one and pvpython aborted."""
+
+    def __enter__(self) -> str:
+        self.proc = subprocess.Popen(
+            [XVFB, "-displayfd", "1", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+        number = self.proc.stdout.readline().strip()
+        assert number.isdigit(), f"Xvfb did not start (exit {self.proc.poll()})"
+        return f":{number}"
+
+    def __exit__(self, *exc) -> None:
+        self.proc.terminate()
+        self.proc.wait(timeout=30)
+
+
 @pytest.fixture(scope="module")
 def display():
-    """An X display for pvpython: $DISPLAY, or an Xvfb of our own. Xvfb picks a free display number
-    itself and prints it when it is ready (-displayfd): `xvfb-run -a` guesses a number and, with two
-    test workers starting at once, both guessed the same one and pvpython aborted."""
+    """An X display for pvpython: $DISPLAY, or an Xvfb of our own."""
     if os.environ.get("DISPLAY"):
         yield os.environ["DISPLAY"]
         return
-    proc = subprocess.Popen(
-        [XVFB, "-displayfd", "1", "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        number = proc.stdout.readline().strip()
-        assert number.isdigit(), f"Xvfb did not start (exit {proc.poll()})"
-        yield f":{number}"
-    finally:
-        proc.terminate()
-        proc.wait(timeout=30)
+    with _Xvfb() as d:
+        yield d
 
 
-def _pv_run(args: list[str], display: str, attempts: int = 3) -> subprocess.CompletedProcess:
+def _pv_failed_to_start(r: subprocess.CompletedProcess) -> bool:
+    # killed by a signal (SIGABRT / SIGSEGV) or no X connection: pvpython never got to read the file
+    return r.returncode < 0 or r.returncode in (134, 139) or "bad X server connection" in r.stdout + r.stderr
+
+
+def _pv_run(args: list[str], display: str, attempts: int = 4) -> subprocess.CompletedProcess:
     """pvpython ARGS on ``display``. Debian's pvpython 5.11 sometimes aborts while creating its GLX
     window on Xvfb (SIGABRT in vtkXOpenGLRenderWindow::CreateAWindow, before reading anything; 3 of 16
-    runs of this module on a loaded 2-core machine), so a run killed by a signal is tried again, up to
-    ``attempts`` times; a run that exits by itself is returned as it is."""
+    runs of this module on a loaded 2-core machine), and once, in a full CI rehearsal under load, found
+    no X server on a display its worker's Xvfb had announced. A run that failed to start is tried again
+    on a fresh Xvfb of its own, up to ``attempts`` times; a run that exits by itself is returned as it
+    is, so a failure to read or render the file still fails the test."""
     # importing ovito in this process sets QT_PLUGIN_PATH and QT_QPA_PLATFORM for its own Qt: not for
     # ParaView's
-    env = {k: v for k, v in os.environ.items() if not k.startswith("QT_")} | {"DISPLAY": display}
-    for _ in range(attempts):
-        r = subprocess.run(
+    env = {k: v for k, v in os.environ.items() if not k.startswith("QT_")}
+
+    def once(d: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
             [PVPYTHON, "--force-offscreen-rendering", *args],
             capture_output=True,
             text=True,
             timeout=300,
-            env=env,
+            env=env | {"DISPLAY": d},
         )
-        if r.returncode >= 0 and r.returncode not in (134, 139):  # not killed by SIGABRT / SIGSEGV
+
+    r = once(display)
+    for _ in range(attempts - 1):
+        if not _pv_failed_to_start(r) or XVFB is None:
             break
+        with _Xvfb() as fresh:
+            r = once(fresh)
     return r
 
 
