@@ -1,8 +1,13 @@
 """`python -m simshear` runs the command line."""
 
+import os
+import signal
 import sys
 
-from simshear.cli import main
+if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # SIGTERM while importing: 130, not 143
+    signal.signal(signal.SIGTERM, lambda signum, frame: (os.write(2, b"interrupted\n"), os._exit(130)))
+
+from simshear.cli import main  # noqa: E402
 
 # the guard matters: worker processes of `sweep -j N` and of Dask's LocalCluster are spawned, and a
 # spawned child re-imports the parent's main module (as __mp_main__); unguarded, each worker would run

@@ -2,27 +2,47 @@
 
 This is what ``simshear analyze | fabric | qp | dilatancy`` run; each command is one call of
 :func:`analyze_runs`. The mathematics lives in the sibling modules (``tensors``: Eqs 1, 2, 15;
-``fabric``: Eqs 3-8; ``stress_fabric``: Eqs 14, 16; ``dilatancy``: Eqs 21, 22); this module only reads
-run files, lines the series up, chooses windows and frames, and writes files.
+``fabric``: Eqs 3-8; ``stress_fabric``: Eqs 14, 16; ``dilatancy``: Eqs 17-22; ``boundary``: the walls'
+stress and strains; ``elastic``: plastic strains; ``peaks``: first peak and maximum; ``initial_state``:
+gamma = 0; ``claims``: the paper's findings per run; ``ensemble``: statistics over realisations); this
+module only reads run files, lines the series up, chooses windows and frames, and writes files.
 
 Output layout (``DIR``, default ``<run stem>_analysis`` beside the first run file):
 
-- one run: ``DIR/series.csv``, ``DIR/fabric_frames.csv``, ``DIR/summary.json`` and the figures
-  ``DIR/fig04_stress_strain.png`` ... ``DIR/fig13_stress_dilatancy.png``;
+- one run: ``DIR/series.csv``, ``DIR/fabric_frames.csv``, ``DIR/summary.json``, ``DIR/initial_state.md``
+  (the gamma = 0 state as a markdown table) and the figures ``DIR/fig04_stress_strain.png`` ...
+  ``DIR/fig13_stress_dilatancy.png``, ``DIR/fig13b_dilatancy_error_vs_M.png``;
 - several runs: the same per-run files in ``DIR/<label>/`` (label = the config's ``name``, made unique
   with a suffix ``-2``, ``-3``... if two runs share it), the overlaid Figs 4, 10, 12, 13 in ``DIR/``, and
-  ``DIR/summary.json`` holding ``{"runs": {label: summary}}``.
+  ``DIR/summary.json`` holding ``{"runs": {label: summary}}``; ``DIR/initial_state.md`` with one column
+  per run and per ensemble;
+- realisations (complete runs whose resolved configs agree but for ``seed`` and ``name``,
+  :func:`realisation_ensembles`): ``DIR/ensemble.json``, ``DIR/ensemble.csv``, ``DIR/ensemble.md``,
+  ``DIR/ensemble_curves.csv``, the band figures in ``DIR/ensemble/`` and ``"ensemble"`` in
+  ``DIR/summary.json``; runs of several settings give one ``DIR/ensemble_<label>/`` per group of two or
+  more and ``"ensembles"``; unlike runs are never averaged (the printout says how they differ).
 
 Where the numbers come from (repeated in ``summary.json`` under ``"sources"``):
 
 - q/p, p, theta_sigma: the PFC measurement-circle stress (``stress`` series); tau/sigma: the top wall;
-- eps_v: from the specimen height (compression positive); eps_s: accumulated from the wall-based strain
+  the walls' stress tensor (side walls' horizontal stress, top wall's vertical and shear stress) for K0
+  and the boundary region;
+- eps_v: from the specimen height (compression positive); eps_s accumulated from the wall-based strain
   increments, d eps_s = sqrt(d gamma^2 + d eps_v^2), which is Eq (17)'s measure
-  sqrt((de_xx - de_yy)^2 + (2 de_xy)^2) with a constant width. These are TOTAL strains: the elastic part
-  is small (kn/p ~ 770) but not zero, mostly in the first percent of shear;
-- d eps_v/d eps_s: :func:`simshear.analysis.dilatancy.local_derivative` (local quadratic) in a window of
-  :func:`derivative_window` in eps_s; theta_eps for Eq (21): the major direction of the circle strain rate
-  averaged over the same window (the raw per-record direction is noisy: it is in series.csv too);
+  sqrt((de_xx - de_yy)^2 + (2 de_xy)^2) with a constant width (TOTAL strains);
+- stress-dilatancy (Eqs 21, 22) in four variants, each using ONE region's strains, stress and strain
+  direction: ``circle_total``, ``circle_plastic`` (the default, as in the paper: the circle's strain rate
+  integrated over time, the circle's stress), ``boundary_total``, ``boundary_plastic`` (the walls'
+  strains and stress tensor); plastic = total minus the elastic increments from the stress increments
+  and the affine isotropic moduli (``elastic``). d eps_v/d eps_s:
+  :func:`simshear.analysis.dilatancy.local_derivative` (local quadratic) in a window of
+  :func:`derivative_window` in the variant's eps_s; theta_eps: the major direction of the variant's
+  strain increments summed over the same window (the raw per-record direction of the circle strain
+  rate is noisy: it is in series.csv too, ``theta_strain_rate``; ``theta_strain_rate_window`` is the
+  circle's windowed one, used in Fig 5). The MAE of each variant is also given against M over
+  :data:`DILATANCY_M_GRID`, since the critical state is not reached by gamma 0.15;
+- peaks: the first peak of a smoothed curve followed by softening and the global maximum, separately,
+  for the circle q/p and the top wall's tau/sigma (:mod:`simshear.analysis.peaks`);
 - fabric: the 10-degree series stored in the file when ``bins == 10`` and they exist, otherwise
   recomputed from the frames (then the fabric columns of series.csv are filled only at the records of
   the frames, NaN elsewhere, and the summary says so).
@@ -33,6 +53,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -42,7 +63,19 @@ from typing import Any
 import numpy as np
 
 from simshear.analysis import dilatancy as dil
-from simshear.analysis.fabric import FabricResult, analyse_fabric
+from simshear.analysis.boundary import (
+    BOTTOM,
+    boundary_average_stress,
+    boundary_strain_increments,
+    boundary_stress,
+)
+from simshear.analysis.boundary import TOP as TOP_WALL
+from simshear.analysis.claims import paper_claims
+from simshear.analysis.elastic import elastic_increments, voigt_moduli
+from simshear.analysis.ensemble import Ensemble, ensemble_statistics, group_realisations, write_ensemble
+from simshear.analysis.fabric import FabricResult, analyse_fabric, tangent
+from simshear.analysis.initial_state import initial_state, initial_state_markdown
+from simshear.analysis.peaks import find_peaks
 from simshear.analysis.stress_fabric import stress_ratio_eq14, stress_ratio_eq16, stress_ratio_vector
 from simshear.analysis.tensors import (
     major_direction,
@@ -51,8 +84,8 @@ from simshear.analysis.tensors import (
     non_coaxiality,
     stress_ratio,
 )
-from simshear.errors import ConfigError, RunFileError
-from simshear.io.hdf5 import Run, read_run
+from simshear.errors import ConfigError, RunFileError, SimshearError
+from simshear.io.hdf5 import Run, check_series, read_run
 
 __all__ = [
     "AnalysisResult",
@@ -63,19 +96,31 @@ __all__ = [
     "derivative_window",
     "fabric_frames",
     "frame_fabric",
+    "group_label",
     "inertial_number",
     "observables",
     "parse_options",
+    "realisation_ensembles",
     "run_label",
     "run_status",
     "select_frames",
     "series_table",
     "summarize",
+    "write_ensemble_figures",
     "write_figures",
     "write_series_csv",
 ]
 
 PARTS = ("series", "fabric", "qp", "dilatancy")
+#: bounds of the options: rose diagrams at no more than MAX_STRAINS strains in [0, 1] (the largest
+#: target strain a config allows); bins of at least MIN_BIN_DEG (180 bins over a half turn)
+MAX_STRAINS = 20
+MIN_BIN_DEG = 1.0
+#: a Fourier fit of the contact normals from M contacts has a standard error of about sqrt(2 / M) in
+#: a (each normal contributes cos 2 theta, variance 1/2, and a = 2 <cos 2(theta - theta_a)>): below
+#: 50 contacts that is 0.2 or more, the size of the anisotropy itself, and the fit is flagged; a > 1
+#: is no distribution at all (E(theta) = (1 + a cos 2(theta - theta_a)) / 2 pi turns negative)
+MIN_FIT_CONTACTS = 50
 FORMATS = ("png", "pdf", "svg")
 REGIONS = ("circle", "all")
 ESTIMATORS = ("binned", "tensor")
@@ -98,6 +143,8 @@ _DEG_COLUMNS = {
     "phi_mobilised",
 }
 _DEG_COLUMNS |= {f"{c}{s}" for c in ("theta_a", "theta_n", "theta_t") for s in ("", "_tensor")}
+_DEG_COLUMNS |= {"theta_sigma_boundary"} | {f"theta_eps_{r}_{k}" for r in ("circle", "boundary")
+                                         for k in ("total", "plastic")}  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -120,7 +167,11 @@ def parse_options(
     """
     problems = []
     vals: list[float] = []
-    for item in str(strains).split(","):
+    items = str(strains).split(",")
+    if len(items) > MAX_STRAINS:
+        problems.append(f"--strains: {len(items)} strains given; allowed: at most {MAX_STRAINS}")
+        items = []
+    for item in items:
         item = item.strip()
         try:
             v = float(item)
@@ -129,10 +180,8 @@ def parse_options(
                 f"--strains {strains!r}: {item!r} is not a number; allowed: comma-separated strains >= 0"
             )
             continue
-        if not math.isfinite(v) or v < 0:
-            problems.append(
-                f"--strains {strains!r}: {item} is not allowed; allowed: finite shear strains >= 0"
-            )
+        if not math.isfinite(v) or v < 0 or v > 1:
+            problems.append(f"--strains {strains!r}: {item} is not allowed; allowed: shear strains in [0, 1]")
         else:
             vals.append(v)
     if not vals and not problems:
@@ -141,11 +190,11 @@ def parse_options(
         b = float(bins)
     except (TypeError, ValueError):
         b = math.nan
-    n_half = 180.0 / b if (math.isfinite(b) and b > 0) else math.nan
+    n_half = 180.0 / b if (math.isfinite(b) and b >= MIN_BIN_DEG) else math.nan
     if not (math.isfinite(n_half) and abs(n_half - round(n_half)) < 1e-9 and round(n_half) >= 3):
         problems.append(
-            f"--bins {bins}: the bin width [deg] must divide 180 into at least 3 bins; "
-            "allowed: e.g. 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"
+            f"--bins {bins}: the bin width [deg] must be at least {MIN_BIN_DEG:g} and divide 180 into at "
+            "least 3 bins; allowed: e.g. 1, 2, 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"
         )
     if region not in REGIONS:
         problems.append(f"--region {region!r}: allowed: {', '.join(REGIONS)}")
@@ -388,11 +437,17 @@ def series_table(
 
     Columns (angles in rad): time [s], step, shear_strain, volumetric_strain, shear_strain_eps_s (eps_s),
     p [Pa], q [Pa], stress_ratio (q/p), sin_phi, phi_mobilised, boundary_stress_ratio (tau/sigma, top wall),
-    theta_sigma, theta_strain_rate (raw, circle), theta_strain_rate_window (window-averaged tensor),
-    theta_boundary_strain_rate, non_coaxiality (theta_sigma - theta_strain_rate_window), the fabric
-    columns a ... f0 of ``estimator`` and the same with suffix ``_tensor`` / ``_binned`` for both,
-    qp_eq14, qp_eq16, qp_vector, dilatancy_rate (d eps_v/d eps_s), dilatancy_rate_stderr,
-    dilatancy_eq21, dilatancy_eq22, coordination_number, sliding_fraction, void_ratio, top_normal_stress,
+    sigma_xx_circle, sigma_yy_circle [Pa], k0_circle; sigma_xx_walls, sigma_yy_walls, sigma_yy_bottom
+    [Pa], k0_walls (from the wall resultants); k0_boundary, stress_ratio_boundary, theta_sigma_boundary
+    (the specimen's mean stress from the wall contacts); theta_sigma, theta_strain_rate (raw, circle),
+    theta_strain_rate_window (the circle's strain increments summed over the derivative window, =
+    theta_eps_circle_total), theta_boundary_strain_rate, non_coaxiality (theta_sigma -
+    theta_strain_rate_window), the fabric columns a ... f0 of ``estimator`` and the same with suffix
+    ``_tensor`` / ``_binned`` for both, qp_eq14, qp_eq16, qp_vector; per stress-dilatancy variant V in
+    circle_total, circle_plastic, boundary_total, boundary_plastic: eps_v_V, eps_s_V (boundary_total's
+    are volumetric_strain and shear_strain_eps_s), theta_eps_V, dilatancy_rate_V, dilatancy_rate_stderr_V,
+    dilatancy_eq21_V, dilatancy_eq22_V, and the same without suffix for the default variant
+    (:data:`DILATANCY_DEFAULT`); coordination_number, sliding_fraction, void_ratio, top_normal_stress,
     top_shear_stress [Pa], energy_error_relative (error / boundary work).
     ``frames``: a precomputed :func:`fabric_frames` list (recomputed when needed otherwise).
     """
@@ -416,8 +471,9 @@ def series_table(
     cols: dict[str, np.ndarray] = {"time": t, "step": obs["step"].astype(float)}
     cols["shear_strain"] = gamma
     cols["volumetric_strain"] = eps_v
-    d_eps_s = np.hypot(np.diff(gamma), np.diff(eps_v))
-    eps_s = np.concatenate([[0.0], np.cumsum(d_eps_s)]) if T else np.zeros(0)
+    # the walls' strain increments: eps_s is Eq (17)'s measure, sqrt(d gamma^2 + d eps_v^2) summed
+    d_boundary = boundary_strain_increments(gamma, eps_v)
+    eps_s = dil.strain_path(d_boundary)[1] if T else np.zeros(0)
     cols["shear_strain_eps_s"] = eps_s
     cols["p"] = mean_stress(sigma)
     qp = stress_ratio(sigma)
@@ -425,23 +481,51 @@ def series_table(
     cols["stress_ratio"] = qp
     cols["sin_phi"] = qp
     cols["phi_mobilised"] = mobilised_friction_angle(sigma)
+    cols["sigma_xx_circle"] = sigma[:, 0, 0]
+    cols["sigma_yy_circle"] = sigma[:, 1, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cols["k0_circle"] = sigma[:, 0, 0] / sigma[:, 1, 1]
     if "top_normal_stress" in obs and "top_shear_stress" in obs:
         with np.errstate(divide="ignore", invalid="ignore"):
             cols["boundary_stress_ratio"] = obs["top_shear_stress"] / obs["top_normal_stress"]
     else:
         cols["boundary_stress_ratio"] = np.full(T, np.nan)
+    # the walls (simshear.analysis.boundary): K0 from the resultants (side walls' horizontal stress over
+    # the top wall's vertical stress), the specimen's mean stress from the wall contacts' first moment
+    if "wall_force" in obs and "height" in obs and obs["wall_force"].shape[1:] == (4, 2):
+        width_m = float(run.config.specimen.width)
+        sigma_r = boundary_stress(
+            obs["wall_force"].astype(float), obs["height"].astype(float), width_m, obs.get("side_wall_angle")
+        )
+        cols["sigma_xx_walls"] = sigma_r[:, 0, 0]
+        cols["sigma_yy_walls"] = sigma_r[:, 1, 1]
+        cols["sigma_yy_bottom"] = -obs["wall_force"][:, BOTTOM, 1].astype(float) / width_m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cols["k0_walls"] = sigma_r[:, 0, 0] / sigma_r[:, 1, 1]
+    else:
+        for c in ("sigma_xx_walls", "sigma_yy_walls", "sigma_yy_bottom", "k0_walls"):
+            cols[c] = np.full(T, np.nan)
+        notes.append("no wall_force series: K0 from the walls is not available")
+    sigma_w, meta["boundary_stress_source"] = _boundary_stress_series(run, obs)
+    if sigma_w is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cols["k0_boundary"] = sigma_w[:, 0, 0] / sigma_w[:, 1, 1]
+        cols["stress_ratio_boundary"] = stress_ratio(sigma_w)
+        cols["theta_sigma_boundary"] = major_direction(sigma_w)
+        if "interpolated" in meta["boundary_stress_source"]:
+            notes.append(meta["boundary_stress_source"])
+    else:
+        for c in ("k0_boundary", "stress_ratio_boundary", "theta_sigma_boundary"):
+            cols[c] = np.full(T, np.nan)
     ts = major_direction(sigma)
     cols["theta_sigma"] = ts
     cols["theta_strain_rate"] = major_direction(rate)
-    width = derivative_window(eps_s)
-    meta["derivative_window_eps_s"] = width
-    te = major_direction(_window_mean(eps_s, rate, width)) if T else np.zeros(0)
-    cols["theta_strain_rate_window"] = te
+    # the circle's strain increments: its least-squares strain rate integrated over time (trapezoid)
+    d_circle = 0.5 * (rate[1:] + rate[:-1]) * np.diff(t)[:, None, None] if T else np.zeros((0, 2, 2))
     if "boundary_strain_rate" in obs:
         cols["theta_boundary_strain_rate"] = major_direction(obs["boundary_strain_rate"].astype(float))
     else:
         cols["theta_boundary_strain_rate"] = np.full(T, np.nan)
-    cols["non_coaxiality"] = non_coaxiality(ts, te)
 
     # ---- fabric
     key = f"fabric_{region}"
@@ -491,59 +575,51 @@ def series_table(
     cols["qp_eq16"] = stress_ratio_eq16(cols["a"], cols["a_n"], cols["a_t"])
     cols["qp_vector"] = stress_ratio_vector(*A)[0]
 
-    # ---- stress-dilatancy (Eqs 21, 22)
+    # ---- stress-dilatancy (Eqs 21, 22), for each region and for total and plastic strains
     skip = min(0.01, 0.2 * float(np.nanmax(gamma))) if T else 0.0
     meta["dilatancy_compare_from_gamma"] = skip
-    if T >= 5 and np.nanmax(eps_s) > 0:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            sd = dil.stress_dilatancy(eps_s, eps_v, qp, ts, te, width=width, order=2, mask=gamma >= skip)
-        for w in caught:
-            notes.append(str(w.message))
-        cols["dilatancy_rate"] = sd.rate
-        cols["dilatancy_rate_stderr"] = sd.rate_stderr
-        cols["dilatancy_eq21"] = sd.eq21
-        cols["dilatancy_eq22"] = sd.eq22
-        crit = sd.critical
-        how = (
-            f"mean q/p over the {crit.n_samples} records with |d eps_v/d eps_s| <= 0.05 in the last 20% of eps_s "
-            f"(from {crit.strain_from:.4g})"
-            if crit.method == "rate"
-            else f"critical state NOT reached (fewer than 5 records with |d eps_v/d eps_s| <= 0.05 in the last "
-            f"20% of eps_s): mean q/p over the last 20% (eps_s >= {crit.strain_from:.4g}, {crit.n_samples} records)"
+    regions = {"circle": (d_circle, sigma, qp, ts)}
+    if sigma_w is not None:
+        regions["boundary"] = (
+            d_boundary,
+            sigma_w,
+            cols["stress_ratio_boundary"],
+            cols["theta_sigma_boundary"],
         )
-        meta["critical"] = {
-            "M": crit.M,
-            "method": crit.method,
-            "reached": crit.reached,
-            "how": how,
-            "spread": crit.spread,
-        }
-        meta["mae_eq21"], meta["mae_eq22"] = sd.mae21, sd.mae22
-        # diagnostic when the run has not reached its critical state: the M that fits each relation best
-        # (the median minimises the mean absolute error), so the SHAPE of Eqs 21 and 22 can be compared
-        use = sd.mask
-        if use.any():
-            cos2 = np.cos(2.0 * (ts - te))
-            m21 = float(np.median(sd.rate[use] + qp[use] * cos2[use]))
-            m22 = float(np.median(sd.rate[use] + qp[use]))
-            meta["best_fit_M"] = {
-                "M_eq21": m21, "mae_eq21": _mae(dil.eq21(m21, qp, ts, te), sd.rate, use),
-                "M_eq22": m22, "mae_eq22": _mae(dil.eq22(m22, qp), sd.rate, use),
-                "comment": "M fitted to the DEM rate (median), a diagnostic only: not the critical state",
-            }  # fmt: skip
+    moduli = _elastic_moduli(run, obs)
+    meta["elastic_moduli"] = moduli
+    meta["dilatancy"] = {}
+    for region_name, (d_total, sig, ratio, theta_s) in regions.items():
+        for kind in DILATANCY_STRAINS:
+            if kind == "plastic":
+                if not math.isfinite(moduli["K"]):
+                    continue
+                d = d_total - elastic_increments(sig, moduli["K"], moduli["G"]) if T else d_total
+            else:
+                d = d_total
+            v = f"{region_name}_{kind}"
+            res = _dilatancy_variant(cols, gamma, skip, d, ratio, theta_s, region_name, kind, notes)
+            meta["dilatancy"][v] = res
+    default = meta["dilatancy"].get(DILATANCY_DEFAULT)
+    meta["dilatancy_default"] = DILATANCY_DEFAULT if default is not None else None
+    if default is not None:
+        for c in ("dilatancy_rate", "dilatancy_rate_stderr", "dilatancy_eq21", "dilatancy_eq22"):
+            cols[c] = cols[f"{c}_{DILATANCY_DEFAULT}"]
+        meta["critical"] = default["critical"]
+        meta["mae_eq21"], meta["mae_eq22"] = default["mae_eq21"], default["mae_eq22"]
+        meta["best_fit_M"] = default.get("best_fit_M")
+        meta["derivative_window_eps_s"] = default["window_eps_s"]
     else:
         for c in ("dilatancy_rate", "dilatancy_rate_stderr", "dilatancy_eq21", "dilatancy_eq22"):
             cols[c] = np.full(T, np.nan)
-        meta["critical"] = {
-            "M": math.nan,
-            "method": "none",
-            "reached": None,
-            "how": "too few records",
-            "spread": math.nan,
-        }
+        meta["critical"] = {"M": math.nan, "method": "none", "reached": None, "how": "too few records",
+                            "spread": math.nan}  # fmt: skip
         meta["mae_eq21"] = meta["mae_eq22"] = math.nan
-        notes.append("too few records (or no shear) for a dilatancy rate")
+        meta["derivative_window_eps_s"] = derivative_window(eps_s)
+    # the circle's strain direction over the derivative window (Fig 5) is the circle_total variant's
+    te = cols["theta_eps_circle_total"]
+    cols["theta_strain_rate_window"] = te
+    cols["non_coaxiality"] = non_coaxiality(ts, te)
 
     for c in (
         "coordination_number",
@@ -560,6 +636,169 @@ def series_table(
                 bw != 0, obs["energy_error"] / np.where(bw != 0, bw, 1), np.nan
             )
     return SeriesTable(cols, meta, notes)
+
+
+# Stress-dilatancy variants: each region's strains with the same region's stress and strain direction.
+DILATANCY_REGIONS = ("circle", "boundary")
+DILATANCY_STRAINS = ("total", "plastic")
+DILATANCY_DEFAULT = "circle_plastic"  # the paper's: measurement circle, plastic strains
+DILATANCY_M_GRID = np.round(np.arange(0.0, 0.8001, 0.01), 2)  # M values of the MAE-against-M scan
+_DILATANCY_SOURCES = {
+    "circle": "circle: strain increments from the circle's least-squares strain rate of the particle "
+    "velocities integrated over time (trapezoid); q/p, theta_sigma of the circle stress; theta_eps of "
+    "the same increments summed over the derivative window",
+    "boundary": "boundary: strain increments from the walls (d gamma, d eps_v from the height); q/p, "
+    "theta_sigma of the specimen's mean stress from the first moment of the wall contact forces "
+    "(simshear.analysis.boundary.boundary_average_stress): tau/sigma of the top wall is a ratio on one "
+    "plane, not q/p, misses the shear that the rotating side walls carry, and Eq 21 needs q/p and "
+    "theta_sigma of the same region as the strains; theta_eps of the walls' increments summed over the "
+    "derivative window",
+    "total": "total strains",
+    "plastic": "plastic strains: total minus the elastic increments from the measured stress increments "
+    "of the same region and the affine (Voigt) isotropic moduli at gamma = 0 (simshear.analysis.elastic; "
+    "a lower bound of the elastic part)",
+}
+
+
+def _boundary_stress_series(run: Run, obs: dict[str, np.ndarray]) -> tuple[np.ndarray | None, str]:
+    """The specimen's mean stress from its boundary (T, 2, 2) [Pa] and where it came from: the
+    ``wall_stress`` series, or (older run files) :func:`boundary_average_stress` of each frame's wall
+    contacts interpolated linearly in time between the frames; (None, reason) without either."""
+    if "wall_stress" in obs:
+        return obs["wall_stress"].astype(
+            float
+        ), "wall_stress series (first moment of the wall contact forces)"
+    t = obs["time"].astype(float)
+    if run.n_frames < 2 or t.size == 0:
+        return None, "no wall_stress series and fewer than 2 frames"
+    import h5py
+
+    with h5py.File(run.path, "r") as f:
+        ftimes = f["particles/all/position/time"][()]
+    width = float(run.config.specimen.width)
+    ts, ss = [], []
+    for k in range(run.n_frames):
+        fr = run.frame(k)
+        c = fr.contacts
+        w = c["j"] < 0
+        if not w.any() or fr.walls.shape[0] < 4:
+            continue
+        h = fr.walls[TOP_WALL, 0, 1] - fr.walls[_BOTTOM, 0, 1]
+        force = c["fn"][w, None] * c["normal"][w] + c["ft"][w, None] * tangent(c["normal"][w])
+        ts.append(ftimes[k])
+        ss.append(boundary_average_stress(c["point"][w], force, width * h))
+    if len(ts) < 2:
+        return None, "no wall_stress series and fewer than 2 frames with wall contacts"
+    ts, ss = np.asarray(ts), np.asarray(ss)
+    out = np.empty((t.size, 2, 2))
+    for i in range(2):
+        for j in range(2):
+            out[:, i, j] = np.interp(t, ts, ss[:, i, j])
+    return out, (
+        f"the run file has no wall_stress series: the boundary stress is the first moment of the wall "
+        f"contact forces of its {len(ts)} frames, interpolated linearly between them"
+    )
+
+
+def _window_direction(x: np.ndarray, d: np.ndarray, width: float) -> np.ndarray:
+    """Major direction (T,) [rad] of the sum of the increments d (T-1, 2, 2) whose interval midpoints
+    (in x (T,), non-decreasing) lie within width/2 of each record (the nearest interval if none)."""
+    T = x.size
+    if T < 2:
+        return np.full(T, np.nan)
+    xm = 0.5 * (x[1:] + x[:-1])
+    c = np.concatenate([np.zeros((1, 2, 2)), np.cumsum(d, axis=0)])
+    lo = np.searchsorted(xm, x - 0.5 * width, side="left")
+    hi = np.searchsorted(xm, x + 0.5 * width, side="right")
+    near = np.clip(np.searchsorted(xm, x), 0, xm.size - 1)
+    empty = hi <= lo
+    lo = np.where(empty, near, lo)
+    hi = np.where(empty, near + 1, hi)
+    return major_direction(c[hi] - c[lo])
+
+
+def _elastic_moduli(run: Run, obs: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The affine isotropic moduli (simshear.analysis.elastic.voigt_moduli) at the first record."""
+    try:
+        stiff = run.config.material.contact_stiffness()
+        z = float(obs["coordination_number"][0])
+        e = float(obs["void_ratio"][0])
+        K, G = voigt_moduli(stiff["kn_pp"], stiff["ks_pp"], z, 1.0 / (1.0 + e))
+    except Exception as exc:  # noqa: BLE001 - an old config or no record: plastic strains not available
+        return {"K": math.nan, "G": math.nan, "comment": f"not computed: {exc}"}
+    return {
+        "K": K, "G": G, "kn": stiff["kn_pp"], "kt": stiff["ks_pp"], "coordination_number": z,
+        "solid_fraction": 1.0 / (1.0 + e),
+        "formula": "K = z phi kn / (2 pi), G = z phi (kn + kt) / (4 pi) (affine, isotropic; at gamma = 0)",
+    }  # fmt: skip
+
+
+def _dilatancy_variant(cols, gamma, skip, d, ratio, theta_s, region, kind, notes) -> dict[str, Any]:
+    """Eqs 21, 22 against the DEM rate for one region's increments d (T-1, 2, 2) with that region's q/p
+    and theta_sigma (T,); writes the variant's columns into ``cols`` and returns its summary."""
+    v = f"{region}_{kind}"
+    T = gamma.size
+    eps_v, eps_s = dil.strain_path(d) if T else (np.zeros(0), np.zeros(0))
+    if v != "boundary_total":  # that one is volumetric_strain and shear_strain_eps_s
+        cols[f"eps_v_{v}"], cols[f"eps_s_{v}"] = eps_v, eps_s
+    w = derivative_window(eps_s)
+    te = _window_direction(eps_s, d, w)
+    cols[f"theta_eps_{v}"] = te
+    out: dict[str, Any] = {
+        "region": region, "strains": kind,
+        "how": f"{_DILATANCY_SOURCES[region]}; {_DILATANCY_SOURCES[kind]}",
+        "window_eps_s": w, "compared_from_gamma": skip,
+    }  # fmt: skip
+    if not (T >= 5 and np.nanmax(eps_s) > 0):
+        for c in ("dilatancy_rate", "dilatancy_rate_stderr", "dilatancy_eq21", "dilatancy_eq22"):
+            cols[f"{c}_{v}"] = np.full(T, np.nan)
+        out.update(mae_eq21=math.nan, mae_eq22=math.nan, critical={"M": math.nan, "method": "none",
+                   "reached": None, "how": "too few records", "spread": math.nan})  # fmt: skip
+        notes.append(f"dilatancy {v}: too few records (or no shear) for a dilatancy rate")
+        return out
+    use_mask = gamma >= skip
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sd = dil.stress_dilatancy(eps_s, eps_v, ratio, theta_s, te, width=w, order=2, mask=use_mask)
+    for wmsg in caught:
+        notes.append(f"dilatancy {v}: {wmsg.message}")
+    cols[f"dilatancy_rate_{v}"] = sd.rate
+    cols[f"dilatancy_rate_stderr_{v}"] = sd.rate_stderr
+    cols[f"dilatancy_eq21_{v}"] = sd.eq21
+    cols[f"dilatancy_eq22_{v}"] = sd.eq22
+    crit = sd.critical
+    how = (
+        f"mean q/p over the {crit.n_samples} records with |d eps_v/d eps_s| <= 0.05 in the last 20% of eps_s "
+        f"(from {crit.strain_from:.4g})"
+        if crit.method == "rate"
+        else f"critical state NOT reached (fewer than 5 records with |d eps_v/d eps_s| <= 0.05 in the last "
+        f"20% of eps_s): mean q/p over the last 20% (eps_s >= {crit.strain_from:.4g}, {crit.n_samples} records)"
+    )
+    out["critical"] = {"M": crit.M, "method": crit.method, "reached": crit.reached, "how": how,
+                       "spread": crit.spread}  # fmt: skip
+    out["mae_eq21"], out["mae_eq22"] = sd.mae21, sd.mae22
+    use = sd.mask
+    out["mean_eq21_minus_eq22"] = float(np.mean((sd.eq21 - sd.eq22)[use])) if use.any() else math.nan
+    out["mean_dilatancy_rate"] = float(np.mean(sd.rate[use])) if use.any() else math.nan
+    if use.any():
+        # the M that fits each relation best (the median minimises the mean absolute error): a diagnostic
+        # of the SHAPE of Eqs 21 and 22 when the critical state is not reached
+        cos2 = np.cos(2.0 * (theta_s - te))
+        m21 = float(np.median(sd.rate[use] + ratio[use] * cos2[use]))
+        m22 = float(np.median(sd.rate[use] + ratio[use]))
+        out["best_fit_M"] = {
+            "M_eq21": m21, "mae_eq21": _mae(dil.eq21(m21, ratio, theta_s, te), sd.rate, use),
+            "M_eq22": m22, "mae_eq22": _mae(dil.eq22(m22, ratio), sd.rate, use),
+            "comment": "M fitted to the DEM rate (median), a diagnostic only: not the critical state",
+        }  # fmt: skip
+        r, q, c2 = sd.rate[use], ratio[use], cos2[use]
+        Ms = DILATANCY_M_GRID[:, None]
+        out["mae_vs_M"] = {
+            "M": DILATANCY_M_GRID.tolist(),
+            "eq21": np.mean(np.abs(Ms - q * c2 - r), axis=1).tolist(),
+            "eq22": np.mean(np.abs(Ms - q - r), axis=1).tolist(),
+        }
+    return out
 
 
 def _fabric_cols_from(frames, run, obs):
@@ -663,6 +902,13 @@ def _finite(x):
     return x
 
 
+def _mean_deg(x) -> float:
+    """Mean [deg] of the finite angles x [rad]; NaN without any (a run of one record)."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.degrees(np.mean(x))) if x.size else math.nan
+
+
 def _mae(a, b, mask=None) -> float:
     a, b = np.asarray(a, float), np.asarray(b, float)
     ok = np.isfinite(a) & np.isfinite(b)
@@ -681,7 +927,8 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
     m = table.meta
     qp, gamma = c["stress_ratio"], c["shear_strain"]
     T = table.n_rows
-    kpk = int(np.nanargmax(qp)) if T and np.isfinite(qp).any() else None
+    pk = find_peaks(gamma, qp)
+    pkb = find_peaks(gamma, c["boundary_stress_ratio"])
     rate = c["dilatancy_rate"]
     fin_rate = np.isfinite(rate) & (gamma >= m["dilatancy_compare_from_gamma"])
     out: dict[str, Any] = {
@@ -692,9 +939,26 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
             for k in ("state", "complete", "message", "records", "stopped_at_strain", "target_strain", "text")
         },
         "records": T,
-        "peak_stress_ratio": float(qp[kpk]) if kpk is not None else math.nan,
-        "shear_strain_at_peak": float(gamma[kpk]) if kpk is not None else math.nan,
-        "peak_boundary_stress_ratio": float(np.nanmax(c["boundary_stress_ratio"])) if T else math.nan,
+        "initial_state": initial_state(c),
+        # the first peak (smoothed, softening after it) and the global maximum are different numbers:
+        # the dense circle q/p can rise again late above its first peak (simshear.analysis.peaks)
+        "first_peak_stress_ratio": pk.first_y,
+        "shear_strain_at_first_peak": pk.first_x,
+        "max_stress_ratio": pk.max_y,
+        "shear_strain_at_max_stress_ratio": pk.max_x,
+        "first_peak_boundary_stress_ratio": pkb.first_y,
+        "shear_strain_at_first_peak_boundary": pkb.first_x,
+        "max_boundary_stress_ratio": pkb.max_y,
+        "shear_strain_at_max_boundary_stress_ratio": pkb.max_x,
+        "peaks": {
+            "stress_ratio": pk.as_dict(),
+            "boundary_stress_ratio": pkb.as_dict(),
+            "how": "first peak: first local maximum of a local-quadratic smooth (window in gamma), at least "
+            "half the smooth's global maximum, after which the smooth falls by max(3 x noise sigma, 5% of "
+            "the maximum) before exceeding it again; "
+            "first_y is the smoothed value, first_y_raw the record's; max: the raw global maximum "
+            "(simshear.analysis.peaks)",
+        },
         "final_stress_ratio": float(qp[-1]) if T else math.nan,
         "final_volumetric_strain": float(c["volumetric_strain"][-1]) if T else math.nan,
         "critical_stress_ratio": m["critical"]["M"],
@@ -715,13 +979,17 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
         "mae_eq21": m["mae_eq21"],
         "mae_eq22": m["mae_eq22"],
         "best_fit_M": m.get("best_fit_M"),
+        "dilatancy": {
+            "default": m.get("dilatancy_default"),
+            "comment": "mae_eq21, mae_eq22, critical_state, best_fit_M and the dilatancy_* columns without "
+            "suffix are the default variant's; each variant uses one region's strains, stress and "
+            "strain direction (no mixing)",
+            "elastic_moduli": m.get("elastic_moduli"),
+            "variants": m.get("dilatancy", {}),
+        },
         "dilatancy_window_eps_s": m["derivative_window_eps_s"],
         "dilatancy_compared_from_gamma": m["dilatancy_compare_from_gamma"],
-        "mean_non_coaxiality_deg": float(
-            np.degrees(np.nanmean(c["non_coaxiality"][gamma >= m["dilatancy_compare_from_gamma"]]))
-        )
-        if T
-        else math.nan,
+        "mean_non_coaxiality_deg": _mean_deg(c["non_coaxiality"][gamma >= m["dilatancy_compare_from_gamma"]]),
         "fabric": {
             "source": m["fabric_source"],
             "region": m["region"],
@@ -732,18 +1000,22 @@ def summarize(run: Run, table: SeriesTable, roses: list[dict], status: dict[str,
         "sources": {
             "stress_ratio": "q/p of the PFC measurement-circle stress (porosity-corrected), sin(phi) = q/p",
             "boundary_stress_ratio": "tau/sigma on the top wall",
-            "strains": "TOTAL strains (elastic part small: kn/p ~ 770, not removed): eps_v from the height "
-            "(compression +), eps_s accumulated as sqrt(d gamma^2 + d eps_v^2)",
-            "dilatancy_rate": f"local quadratic regression of eps_v on eps_s in a window of "
-            f"{m['derivative_window_eps_s']:.4g} (simshear.analysis.dilatancy.local_derivative)",
+            "strains": "volumetric_strain, shear_strain_eps_s: TOTAL strains of the walls, eps_v from the "
+            "height (compression +), eps_s accumulated as sqrt(d gamma^2 + d eps_v^2); the stress-dilatancy "
+            f"variants (dilatancy.variants) use their own region's total or plastic strains; default "
+            f"{m.get('dilatancy_default')}",
+            "dilatancy_rate": f"local quadratic regression of eps_v on eps_s of the default variant in a "
+            f"window of {m['derivative_window_eps_s']:.4g} (simshear.analysis.dilatancy.local_derivative)",
             "theta_strain_rate": "major direction of the circle strain rate (least squares on particle "
-            "velocities); Eq 21 uses the tensor averaged over the same eps_s window",
+            "velocities); theta_strain_rate_window: of the circle's strain increments summed over the "
+            "derivative window (used in Fig 5 and for the circle variants of Eq 21)",
             "qp_eq14_eq16": f"fabric {m['estimator']} estimator, region {m['region']}; {m['fabric_source']}",
             "mae": "mean absolute error against the measured value over the records where both are finite; "
             f"Eqs 21, 22 only for gamma >= {m['dilatancy_compare_from_gamma']:.3g} (skips the elastic start)",
         },
         "notes": list(table.notes),
     }
+    out["claims"] = paper_claims(c, out)
     if "energy_error_relative" in c and T:
         out["energy_balance_error_relative"] = float(c["energy_error_relative"][-1])
         out["energy_balance_note"] = "energy_error / energy_boundary_work at the last record (shear stage)"
@@ -787,8 +1059,36 @@ def analyze_run(
     region: str = "circle",
     estimator: str = "binned",
 ) -> RunAnalysis:
-    """Read one run file and compute its series table, rose-diagram fabrics and summary (no writing)."""
+    """Read one run file and compute its series table, rose-diagram fabrics and summary (no writing).
+
+    Raises RunFileError for a file that is damaged, partial or interleaved (steps or strains out of
+    order, non-finite strains), naming what is wrong."""
+    with _reading(path):
+        return _analyze_run(path, strains, bins, region, estimator)
+
+
+class _reading:
+    """Turn the errors of reading a damaged file (HDF5 errors, missing datasets, bad shapes) into a
+    RunFileError naming the file; our own errors pass through."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if exc is None or isinstance(exc, SimshearError) or not isinstance(exc, Exception):
+            return False
+        if isinstance(exc, (OSError, KeyError, RuntimeError, IndexError, ValueError, TypeError)):
+            text = " ".join(str(exc).split())[:200] or type(exc).__name__
+            raise RunFileError(f"{self.path}: cannot be analysed, the file is damaged ({text})") from None
+        return False
+
+
+def _analyze_run(path, strains, bins, region, estimator) -> RunAnalysis:
     run = read_run(path)
+    check_series(run)
     label = run_label(run)
     status = run_status(run)
     if run.scene != "simple_shear":
@@ -832,6 +1132,13 @@ def analyze_run(
             entry["note"] = "no contacts in the frame"
         else:
             entry["n_contacts"] = fab.n_contacts
+            a_fit = fab.estimator("binned").a
+            if fab.n_contacts < MIN_FIT_CONTACTS or not a_fit <= 1.0:
+                entry["warning"] = (
+                    f"unreliable fit: {fab.n_contacts} contacts (at least {MIN_FIT_CONTACTS} wanted), a = {a_fit:.3g}"
+                    + (" > 1 is no distribution" if a_fit > 1.0 else "")
+                )
+                notes.append(f"gamma = {got:.4g}: {entry['warning']}")
             for est in ESTIMATORS:
                 an = fab.estimator(est)
                 entry[est] = {
@@ -847,6 +1154,12 @@ def analyze_run(
                 rose_fabrics.append((req, k, got, fab))
                 used.add(k)
         roses.append(entry)
+    if "a" in table and np.any(np.asarray(table["a"]) > 1.0):
+        k = int(np.argmax(np.asarray(table["a"]) > 1.0))
+        notes.append(
+            f"the contact-normal anisotropy a exceeds 1 from gamma = {float(table['shear_strain'][k]):.4g} "
+            "(no distribution has a > 1): too few contacts for a Fourier fit; the fabric series is meaningless there"
+        )
     summary = summarize(run, table, roses, status)
     summary["notes"] = notes
     return RunAnalysis(
@@ -869,6 +1182,8 @@ class AnalysisResult:
     out: Path
     files: list[Path]
     parts: tuple[str, ...]
+    ensembles: list[tuple[str, Ensemble]] = field(default_factory=list)  # (label, statistics) per group
+    notes: list[str] = field(default_factory=list)  # why runs were not averaged
 
     def lines(self) -> list[str]:
         """A short human summary, one line per fact."""
@@ -879,9 +1194,11 @@ class AnalysisResult:
             if ra.table is None:
                 out.extend(ra.notes)
                 continue
+            out.extend(_initial_state_lines(s["initial_state"]))
+            out.extend(_peak_lines(s["peaks"]))
             out.append(
-                f"  peak q/p = {s['peak_stress_ratio']:.3f} at gamma = {s['shear_strain_at_peak']:.4f}; "
-                f"final q/p = {s['final_stress_ratio']:.3f}, eps_v = {s['final_volumetric_strain']:.4g} (compression +)"
+                f"  final q/p = {s['final_stress_ratio']:.3f}, eps_v = {s['final_volumetric_strain']:.4g} "
+                "(compression +)"
             )
             if "fabric" in self.parts or "qp" in self.parts:
                 out.append(
@@ -901,19 +1218,7 @@ class AnalysisResult:
                     f"(mean error {s['mean_error_eq14']:+.4f} / {s['mean_error_eq16']:+.4f})"
                 )
             if "dilatancy" in self.parts:
-                cs = s["critical_state"]
-                out.append(f"  M = {cs['M']:.3f}: {cs['how']}")
-                out.append(
-                    f"  dilatancy (total strains, window {s['dilatancy_window_eps_s']:.3g} in eps_s): "
-                    f"MAE Eq 21 = {s['mae_eq21']:.4f}, Eq 22 = {s['mae_eq22']:.4f} "
-                    f"(gamma >= {s['dilatancy_compared_from_gamma']:.3g}); max dilatancy rate {s['max_dilatancy_rate']:.3f}"
-                )
-                bf = s.get("best_fit_M")
-                if bf and not cs.get("reached"):
-                    out.append(
-                        f"  (diagnostic, M fitted to the DEM rate: Eq 21 M = {bf['M_eq21']:.3f} MAE {bf['mae_eq21']:.4f}; "
-                        f"Eq 22 M = {bf['M_eq22']:.3f} MAE {bf['mae_eq22']:.4f})"
-                    )
+                out.extend(_dilatancy_lines(s))
             inn = s.get("inertial_number", {})
             if inn.get("I") is not None and math.isfinite(inn.get("I", math.nan)):
                 out.append(
@@ -926,8 +1231,68 @@ class AnalysisResult:
                 )
             for n in ra.notes:
                 out.append(f"  note: {n}")
+        for label, ens in self.ensembles:
+            out.extend(_ensemble_lines(label, ens))
+        for n in self.notes:
+            out.append(f"note: {n}")
         out.append(f"wrote {len(self.files)} files to {self.out}")
         return out
+
+
+def _fmt(x, spec: str) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def _initial_state_lines(st: dict[str, Any]) -> list[str]:
+    """The gamma = 0 state, two lines."""
+    return [
+        f"  at gamma = {_fmt(st['shear_strain'], '.3g')}: e = {_fmt(st['void_ratio'], '.4f')}, "
+        f"K0 = sigma_xx/sigma_yy {_fmt(st['k0_circle'], '.3f')} (circle), {_fmt(st['k0_walls'], '.3f')} (walls); "
+        f"q/p = {_fmt(st['stress_ratio'], '.3f')} @ {_fmt(st['theta_sigma_deg'], '.1f')} deg",
+        f"    fabric a = {_fmt(st['a'], '.3f')} @ {_fmt(st['theta_a_deg'], '.1f')} deg, "
+        f"a_n = {_fmt(st['a_n'], '.3f')} @ {_fmt(st['theta_n_deg'], '.1f')} deg, "
+        f"coordination number {_fmt(st['coordination_number'], '.2f')}",
+    ]
+
+
+def _peak_lines(peaks: dict[str, Any]) -> list[str]:
+    out = []
+    for key, name in (("stress_ratio", "q/p (circle)"), ("boundary_stress_ratio", "tau/sigma (top wall)")):
+        p = peaks[key]
+        first = (
+            f"first peak {_fmt(p['first_y'], '.3f')} at gamma = {_fmt(p['first_x'], '.4f')}"
+            if p["found"]
+            else "no first peak (no softening by 5% after a maximum)"
+        )
+        out.append(
+            f"  {name}: {first}; maximum {_fmt(p['max_y'], '.3f')} at gamma = {_fmt(p['max_x'], '.4f')}"
+        )
+    return out
+
+
+def _dilatancy_lines(s: dict[str, Any]) -> list[str]:
+    """Eqs 21/22 per variant, the default first."""
+    d = s["dilatancy"]
+    out = []
+    cs = s["critical_state"]
+    out.append(f"  M = {_fmt(cs['M'], '.3f')} ({d['default']}): {cs['how']}")
+    order = [d["default"]] + [v for v in d["variants"] if v != d["default"]]
+    for v in order:
+        r = d["variants"].get(v)
+        if r is None:
+            continue
+        bf = r.get("best_fit_M") or {}
+        out.append(
+            f"  dilatancy {v}{' (default)' if v == d['default'] else ''}: M = {_fmt(r['critical']['M'], '.3f')}, "
+            f"MAE Eq 21 = {_fmt(r['mae_eq21'], '.4f')}, Eq 22 = {_fmt(r['mae_eq22'], '.4f')}; "
+            f"best-fit M {_fmt(bf.get('M_eq21'), '.3f')} / {_fmt(bf.get('M_eq22'), '.3f')} "
+            f"(MAE {_fmt(bf.get('mae_eq21'), '.4f')} / {_fmt(bf.get('mae_eq22'), '.4f')})"
+        )
+    out.append(
+        f"    (gamma >= {s['dilatancy_compared_from_gamma']:.3g}; max dilatancy rate {_fmt(s['max_dilatancy_rate'], '.3f')}; "
+        "plastic = total - elastic from the affine isotropic moduli)"
+    )
+    return out
 
 
 def _unique_labels(labels: list[str]) -> list[str]:
@@ -964,6 +1329,11 @@ def analyze_runs(
         raise ConfigError(f"parts {bad}: allowed: {', '.join(PARTS)}")
     opts = parse_options(",".join(repr(float(s)) for s in strains), bins, region, list(formats))
     analyses = [analyze_run(p, opts["strains"], opts["bins"], opts["region"], estimator) for p in paths]
+    with _reading(paths[0] if len(paths) == 1 else ", ".join(map(str, paths))):
+        return _write_all(analyses, paths, out, parts, opts)
+
+
+def _write_all(analyses, paths, out, parts, opts) -> AnalysisResult:
     for ra, lab in zip(analyses, _unique_labels([a.label for a in analyses]), strict=True):
         ra.label = lab
     out = Path(out) if out is not None else paths[0].with_name(paths[0].stem + "_analysis")
@@ -984,19 +1354,41 @@ def analyze_runs(
         ra.summary["output"] = str(d)
         files.extend(ra.files)
     files.extend(write_figures(analyses, out, opts["formats"], parts))
+    ensembles, ens_notes = realisation_ensembles(analyses)
+    for label, ens in ensembles:
+        d = out if len(ensembles) == 1 else out / f"ensemble_{label}"
+        files.extend(write_ensemble(ens, d))
+        files.extend(
+            write_ensemble_figures(ens, d / "ensemble" if len(ensembles) == 1 else d, opts["formats"], parts)
+        )
+    # the gamma = 0 states as a markdown table (one column per run, one per ensemble: mean +- se)
+    states: dict[str, Any] = {
+        ra.label: ra.summary["initial_state"] for ra in analyses if ra.table is not None
+    }
+    for label, ens in ensembles:
+        pre = "initial_state."
+        states[f"{label}, {ens.n} runs"] = {
+            k[len(pre) :]: v for k, v in ens.scalars.items() if k.startswith(pre)
+        }
+    if states:
+        p = out / "initial_state.md"
+        p.write_text(initial_state_markdown(states) + "\n")
+        files.append(p)
     if several:
         p = out / "summary.json"
-        p.write_text(
-            json.dumps(
-                _finite(
-                    {
-                        "runs": {ra.label: ra.summary for ra in analyses},
-                        "layout": "per-run files in <label>/, overlaid Figs 4, 10, 12, 13 here",
-                    }
-                ),
-                indent=2,
-            )
-        )
+        doc: dict[str, Any] = {
+            "runs": {ra.label: ra.summary for ra in analyses},
+            "layout": "per-run files in <label>/, overlaid Figs 4, 10, 12, 13 here; realisations of one "
+            "setting: ensemble.json, ensemble.csv, ensemble_curves.csv and ensemble/ (figures with bands) "
+            "here, or ensemble_<label>/ per group when the runs are several settings",
+        }
+        if len(ensembles) == 1:
+            doc["ensemble"] = ensembles[0][1].as_dict()
+        elif ensembles:
+            doc["ensembles"] = {label: ens.as_dict() for label, ens in ensembles}
+        if ens_notes:
+            doc["ensemble_notes"] = ens_notes
+        p.write_text(json.dumps(_finite(doc), indent=2))
         files.append(p)
         for ra in analyses:
             q = out / ra.label / "summary.json"
@@ -1006,7 +1398,186 @@ def analyze_runs(
         p = out / "summary.json"
         p.write_text(json.dumps(_finite(analyses[0].summary), indent=2))
         files.append(p)
-    return AnalysisResult(analyses, out, files, tuple(parts))
+    return AnalysisResult(analyses, out, files, tuple(parts), ensembles, ens_notes)
+
+
+# ---------------------------------------------------------------------------------------------
+# Realisations
+
+
+def realisation_ensembles(analyses: Sequence[RunAnalysis]) -> tuple[list[tuple[str, Ensemble]], list[str]]:
+    """Group complete simple-shear runs into realisations of one setting (resolved configs equal but for
+    seed and name, :func:`simshear.analysis.ensemble.group_realisations`) and compute the statistics of
+    each group of two or more (:func:`simshear.analysis.ensemble.ensemble_statistics`). Returns
+    ([(group label, Ensemble)], notes saying which runs were left out and why)."""
+    notes: list[str] = []
+    if len(analyses) < 2:
+        return [], notes
+    members, configs = [], []
+    for ra in analyses:
+        if ra.table is None:
+            continue
+        if not ra.status.get("complete"):
+            notes.append(f"{ra.label}: not complete ({ra.status.get('state')}), left out of the ensemble")
+            continue
+        try:
+            configs.append(ra.run.config.model_dump(mode="json"))
+        except Exception as exc:  # noqa: BLE001 - an older config schema cannot be compared
+            notes.append(f"{ra.label}: config not comparable ({exc}), left out of the ensemble")
+            continue
+        members.append(ra)
+    if len(members) < 2:
+        return [], notes
+    groups, diff_notes = group_realisations(configs, [ra.label for ra in members])
+    notes.extend(diff_notes)
+
+    def label_of(k):
+        return members[k].label
+
+    out, used = [], set()
+    for g in groups:
+        if len(g) < 2:
+            if len(groups) > 1:
+                notes.append(f"{label_of(g[0])}: no other realisation of its setting, not averaged")
+            continue
+        label = group_label([str(configs[k].get("name")) for k in g], len(out) + 1)
+        while label in used:
+            label += "+"
+        used.add(label)
+        runs = [members[k] for k in g]
+        ens = ensemble_statistics(
+            [ra.summary for ra in runs], [ra.table.columns for ra in runs], [ra.label for ra in runs]
+        )
+        out.append((label, ens))
+    return out, notes
+
+
+def group_label(names: Sequence[str], k: int) -> str:
+    """Label of a group of realisations: their common name, or the common stem of names like dense_1,
+    dense_2 (-> dense), else group<k>."""
+    if len(set(names)) == 1:
+        return names[0]
+    return os.path.commonprefix(list(names)).rstrip("_-. 0123456789") or f"group{k}"
+
+
+def _pm(st: dict[str, float], spec: str) -> str:
+    m, se = st.get("mean", math.nan), st.get("se", math.nan)
+    if m is None or not math.isfinite(m):
+        return "n/a"
+    return format(m, spec) + (f" +- {format(se, spec)}" if se is not None and math.isfinite(se) else "")
+
+
+def _ensemble_lines(label: str, ens: Ensemble) -> list[str]:
+    """The ensemble section of the printout: mean +- standard error of the main figures, the claims."""
+    S = ens.scalar
+    out = [f"ensemble {label}: {ens.n} realisations ({', '.join(ens.labels)}); mean +- standard error"]
+    out.append(
+        f"  at gamma = 0: e = {_pm(S('initial_state.void_ratio'), '.4f')}, K0 = {_pm(S('initial_state.k0_circle'), '.3f')} "
+        f"(circle), {_pm(S('initial_state.k0_walls'), '.3f')} (walls); q/p = {_pm(S('initial_state.stress_ratio'), '.3f')}; "
+        f"a = {_pm(S('initial_state.a'), '.3f')} @ {_pm(S('initial_state.theta_a_deg'), '.1f')} deg "
+        f"(axial mean, resultant length R = {S('initial_state.theta_a_deg').get('R', math.nan):.2f}); "
+        f"z = {_pm(S('initial_state.coordination_number'), '.2f')}"
+    )
+    fr = ens.fractions.get("peaks.stress_ratio.found", {}).get("fraction", math.nan)
+    out.append(
+        f"  q/p (circle): first peak {_pm(S('first_peak_stress_ratio'), '.3f')} at gamma = "
+        f"{_pm(S('shear_strain_at_first_peak'), '.4f')} (found in {fr:.0%}); maximum "
+        f"{_pm(S('max_stress_ratio'), '.3f')} at gamma = {_pm(S('shear_strain_at_max_stress_ratio'), '.4f')}"
+    )
+    out.append(
+        f"  tau/sigma (top wall): first peak {_pm(S('first_peak_boundary_stress_ratio'), '.3f')} at gamma = "
+        f"{_pm(S('shear_strain_at_first_peak_boundary'), '.4f')}; maximum {_pm(S('max_boundary_stress_ratio'), '.3f')}"
+    )
+    out.append(
+        f"  final eps_v = {_pm(S('final_volumetric_strain'), '.4g')}; MAE Eq 14 = {_pm(S('mae_eq14'), '.4f')}, "
+        f"Eq 16 = {_pm(S('mae_eq16'), '.4f')}; M = {_pm(S('critical_stress_ratio'), '.3f')}"
+    )
+    variants = sorted({k.split(".")[2] for k in ens.scalars if k.startswith("dilatancy.variants.")})
+    for v in variants:
+        b = f"dilatancy.variants.{v}"
+        out.append(
+            f"  dilatancy {v}: MAE Eq 21 = {_pm(S(b + '.mae_eq21'), '.4f')}, Eq 22 = {_pm(S(b + '.mae_eq22'), '.4f')}; "
+            f"best-fit M {_pm(S(b + '.best_fit_M.M_eq21'), '.3f')} / {_pm(S(b + '.best_fit_M.M_eq22'), '.3f')}"
+        )
+    out.append("  the paper's findings, fraction of realisations in which they hold (mean value +- se):")
+    for name, c in ens.claims.items():
+        val = _pm({"mean": c["value_mean"], "se": c["value_se"]}, ".3g")
+        out.append(f"    {name}: {c['holds_in']}/{c['decided']} ({val}) - {c['definition']}")
+    for n in ens.notes:
+        out.append(f"  note: {n}")
+    return out
+
+
+def write_ensemble_figures(
+    ens: Ensemble, out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
+) -> list[Path]:
+    """Figs 4, 5, 10, 11, 12, 13 of an ensemble: mean curves with a band of +- one standard error on the
+    common strain grid, and the MAE of Eqs 21, 22 against M (fig13b). Returns the paths."""
+    from simshear.analysis import figures as F
+
+    if not ens.grid.size:
+        return []
+    out = Path(out)
+    x, C = ens.grid, ens.curves
+    paths: list[Path] = []
+    n = rf" (mean $\pm$ se, {ens.n} runs)"
+
+    def cv(col, label, style="-", deg=False):
+        if col not in C:
+            return None
+        f = np.degrees if deg else (lambda v: v)
+        return (f(C[col]["mean"]), f(C[col]["se"]), label, style)
+
+    def panel(curves, ylabel, hline=None):
+        return ([c for c in curves if c is not None], ylabel, hline)
+
+    def save(fig, stem):
+        fig.axes[0].set_title(n.strip(), fontsize=7)
+        paths.extend(F.save(fig, out / stem, formats, dpi=FIGURE_DPI))
+
+    pk = ens.scalar("shear_strain_at_first_peak")
+    se = pk["se"] if math.isfinite(pk["se"]) else 0.0
+    span = (pk["mean"] - se, pk["mean"] + se, "first peak of q/p") if math.isfinite(pk["mean"]) else None
+    if "series" in parts:
+        save(F.fig_bands(x, [
+            panel([cv("stress_ratio", "$q/p$ (circle)"), cv("boundary_stress_ratio", r"$\tau/\sigma$ (top wall)", "--")],
+                  r"$q/p$, $\tau/\sigma$ (-)"),
+            panel([cv("volumetric_strain", r"$\varepsilon_v$")], r"$\varepsilon_v$ (-), compression +", 0.0),
+        ], vspan=span), "fig04_stress_strain")  # fmt: skip
+        save(F.fig_bands(x, [panel([cv("theta_sigma", r"$\theta_\sigma$", deg=True),
+                                    cv("theta_strain_rate_window", r"$\theta_{\dot\varepsilon}$", "--", deg=True)],
+                                   "principal direction (deg)")]), "fig05_principal_directions")  # fmt: skip
+    if "fabric" in parts:
+        save(F.fig_bands(x, [panel([cv("a", "$a$"), cv("a_n", "$a_n$", "--"), cv("a_t", "$a_t$", ":")],
+                                   "anisotropy coefficient (-)")]), "fig10_anisotropy")  # fmt: skip
+        save(F.fig_bands(x, [panel([cv("theta_a", r"$\theta_a$", deg=True), cv("theta_n", r"$\theta_n$", "--", deg=True),
+                                    cv("theta_t", r"$\theta_t$", ":", deg=True), cv("theta_sigma", r"$\theta_\sigma$", "k-", deg=True)],
+                                   "principal direction (deg)")]), "fig11_directions")  # fmt: skip
+    if "qp" in parts:
+        save(F.fig_bands(x, [panel([cv("stress_ratio", "DEM"), cv("qp_eq14", "Eq (14)", "--"), cv("qp_eq16", "Eq (16)", ":")],
+                                   r"stress ratio $q/p$ (-)")]), "fig12_stress_fabric")  # fmt: skip
+    if "dilatancy" in parts:
+        save(F.fig_bands(x, [panel([cv("dilatancy_rate", "DEM"), cv("dilatancy_eq21", "Eq (21)", "--"),
+                                    cv("dilatancy_eq22", "Eq (22)", ":")],
+                                   r"$d\varepsilon_v/d\varepsilon_s$ (-), dilation $<0$", 0.0)]),
+             "fig13_stress_dilatancy")  # fmt: skip
+        curves, marks = [], []
+        for k, v in enumerate(
+            sorted({key.split(".")[2] for key in ens.vectors if key.startswith("dilatancy.variants.")})
+        ):
+            b = f"dilatancy.variants.{v}.mae_vs_M"
+            if f"{b}.eq21" not in ens.vectors:
+                continue
+            M = np.asarray(ens.vectors[f"{b}.M"]["mean"])
+            Mc = ens.scalar(f"dilatancy.variants.{v}.critical.M")["mean"]
+            for eq, st in (("eq21", "-"), ("eq22", "--")):
+                vv = ens.vectors[f"{b}.{eq}"]
+                curves.append((vv["mean"], vv["se"], f"{v}: Eq {eq[2:]} (M = {Mc:.3f})", f"C{k}{st}"))
+            marks.append(Mc)
+        if curves:
+            fig = F.fig_error_vs_M(M, curves, marks)
+            save(fig, "fig13b_dilatancy_error_vs_M")
+    return paths
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1041,6 +1612,21 @@ def _fabric_rows(t: SeriesTable) -> np.ndarray:
     return np.isfinite(t["a"])
 
 
+def _error_vs_M_figure(F, dil: dict[str, Any]):
+    """MAE of Eqs 21 and 22 against M for each stress-dilatancy variant of one run (None without)."""
+    curves, marks, M = [], [], None
+    for k, (v, r) in enumerate(dil.get("variants", {}).items()):
+        scan = r.get("mae_vs_M")
+        if not scan:
+            continue
+        M = scan["M"]
+        Mc = r["critical"]["M"]
+        curves.append((scan["eq21"], None, f"{v}: Eq 21 (M = {Mc:.3f})", f"C{k}-"))
+        curves.append((scan["eq22"], None, f"{v}: Eq 22", f"C{k}--"))
+        marks.append(Mc)
+    return F.fig_error_vs_M(M, curves, marks) if curves else None
+
+
 def write_figures(
     analyses: list[RunAnalysis], out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
 ) -> list[Path]:
@@ -1050,6 +1636,7 @@ def write_figures(
     overlaid Figs 4, 10, 12, 13 in ``out`` and each run's Figs 5, 7-9, 11 in ``out/<label>/``.
     """
     from simshear.analysis import figures as F
+    from simshear.render import specimen_pictures
 
     out = Path(out)
     shear = [ra for ra in analyses if ra.table is not None]
@@ -1090,6 +1677,16 @@ def write_figures(
             )
         if not several:
             ax1.lines[0].set_label(r"$q/p$ (circle)")
+        # first peaks (filled) and global maxima (open) of both curves, as in summary.json
+        for r, ra in enumerate(shear):
+            col = ax1.lines[r].get_color()
+            for key in ("stress_ratio", "boundary_stress_ratio"):
+                pk = ra.summary["peaks"][key]
+                if pk["found"]:
+                    ax1.plot(pk["first_x"], pk["first_y"], "v", color=col, ms=4)
+                ax1.plot(pk["max_x"], pk["max_y"], "^", color=col, ms=4, mfc="none")
+        ax1.plot([], [], "kv", ms=4, label="first peak (smoothed)")
+        ax1.plot([], [], "k^", ms=4, mfc="none", label="maximum")
         ax1.set_ylabel(r"$q/p$, $\tau/\sigma$ (-)")
         fig.axes[1].set_ylabel(r"$\varepsilon_v$ (-), compression +")
         ax1.legend(frameon=False, fontsize=6)
@@ -1145,6 +1742,7 @@ def write_figures(
                 ),
                 d / "fig09_rose_tangential_forces",
             )
+            paths.extend(specimen_pictures(ra.run, [rf[1] for rf in ra.rose_fabrics], d, formats))
         if "fabric" in parts:
             m = _fabric_rows(t)
             g = t["shear_strain"][m]
@@ -1171,11 +1769,15 @@ def write_figures(
             )
             fig.axes[0].legend(frameon=False, fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
             fig.axes[0].set_title(
-                f"M = {t.meta['critical']['M']:.3f}, total strains, "
+                f"M = {t.meta['critical']['M']:.3f}, {t.meta['dilatancy_default']} strains, "
                 rf"$\gamma \geq$ {t.meta['dilatancy_compare_from_gamma']:.2g}",
                 fontsize=7,
             )
             save(fig, d / "fig13_stress_dilatancy")
+        if "dilatancy" in parts:
+            fig = _error_vs_M_figure(F, ra.summary["dilatancy"])
+            if fig is not None:
+                save(fig, d / "fig13b_dilatancy_error_vs_M")
     if several:
         labs = [ra.label for ra in shear]
         if "fabric" in parts:

@@ -15,6 +15,7 @@ import numpy as np
 
 from simshear.config import ParticlesConfig, dump
 from simshear.engine import Engine, warmup
+from simshear.errors import RunFileError
 from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter
 from simshear.scenes import build_engine
 from simshear.state import Particles, Walls
@@ -66,15 +67,52 @@ def observe(eng: Engine) -> dict[str, np.ndarray | float | int]:
     return row
 
 
-def run(cfg: ParticlesConfig, out: Path, progress=None) -> tuple[Engine, dict[str, float]]:
+def wall_sides(eng: Engine) -> np.ndarray:
+    """(N, W) side of each wall each particle centre is on: +1 left of start->end, -1 right, 0 where
+    its projection falls beyond the segment's ends (there a wall cannot be passed through)."""
+    w = eng.walls
+    x = eng.particles.pos
+    if w.n == 0:
+        return np.zeros((x.shape[0], 0))
+    e = w.p1 - w.p0  # (W, 2)
+    d = x[:, None, :] - w.p0[None, :, :]  # (N, W, 2)
+    cross = e[None, :, 0] * d[..., 1] - e[None, :, 1] * d[..., 0]
+    s = np.einsum("nwk,wk->nw", d, e) / np.einsum("wk,wk->w", e, e)[None, :]
+    return np.where((s >= 0.0) & (s <= 1.0), np.sign(cross), 0.0)
+
+
+def run(
+    cfg: ParticlesConfig, out: Path, progress=None, overwrite: bool = False
+) -> tuple[Engine, dict[str, float]]:
     """Run the scene for `cfg.duration` and write the run file `out`; returns the final engine and timing
-    (compile_s: compiling or loading the kernels, loop_s: inside the step loop) [s]."""
+    (compile_s: compiling or loading the kernels, loop_s: inside the step loop) [s], with the run's
+    warnings under "warnings". A run that stops on an error is marked failed in its file (interrupted
+    on SIGINT), with the message."""
     timing = {"compile_s": warmup(cfg.numerics.threads), "loop_s": 0.0}
     eng = build(cfg)
-    writer = RunWriter.create(out, dump(cfg), "particles")
+    writer = RunWriter.create(out, dump(cfg), "particles", overwrite=overwrite)
+    try:
+        warnings = _run(cfg, eng, writer, timing, progress)
+    except KeyboardInterrupt:
+        writer.discard()
+        writer.flush(state="interrupted", message="interrupted (a particles run cannot be resumed)")
+        raise
+    except RunFileError:
+        raise
+    except Exception as exc:
+        writer.discard()
+        writer.flush(state="failed", message=" ".join(str(exc).split()))
+        raise
+    timing["warnings"] = warnings  # type: ignore[assignment]
+    return eng, timing
+
+
+def _run(cfg: ParticlesConfig, eng: Engine, writer: RunWriter, timing, progress) -> list[str]:
     total = math.ceil(cfg.duration / eng.dt - 1e-9)
     every = cfg.output.interval
     last = wallclock.perf_counter()
+    warnings: list[str] = []
+    sides0 = wall_sides(eng)  # a particle whose centre changes side of a wall passed through it
 
     def record() -> None:
         p = eng.particles
@@ -89,6 +127,16 @@ def run(cfg: ParticlesConfig, out: Path, progress=None) -> tuple[Engine, dict[st
         walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
         c = eng.contacts()
         writer.add_frame(eng.step, eng.time, fields, {k: getattr(c, k) for k in CONTACT_FIELDS}, walls)
+        if not warnings and sides0.size:
+            crossed = np.nonzero(np.any(sides0 * wall_sides(eng) < 0.0, axis=1))[0]
+            if len(crossed):
+                k = int(eng.ids[crossed[0]])
+                more = f" (and {len(crossed) - 1} more)" if len(crossed) > 1 else ""
+                warnings.append(
+                    f"disks[{k}]{more} passed through a wall by step {eng.step:,} (t = {eng.time:.4g} s) and "
+                    "left the walls' domain: lower numerics.timestep_factor, raise material.wall_kn or "
+                    "check gravity and velocities"
+                )
 
     record()
     done = 0
@@ -107,6 +155,6 @@ def run(cfg: ParticlesConfig, out: Path, progress=None) -> tuple[Engine, dict[st
     writer.flush(
         checkpoint={"engine": eng.checkpoint()},
         state="complete",
-        attrs={"step": eng.step, "time": eng.time, **timing},
+        attrs={"step": eng.step, "time": eng.time, **timing, "warnings": "\n".join(warnings)},
     )
-    return eng, timing
+    return warnings
