@@ -31,6 +31,7 @@ TINY = str(ROOT / "configs" / "tiny.yaml")
 SHORT = ["--set", "shear.target_shear_strain=0.02", "--set", "output.frame_strains=[0.0,0.02]"]
 GRID = ["-g", "shear.friction=0.3,0.5", "-g", "shear.normal_stress=100e3,130e3", "--seeds", "2"]
 N_RUNS = 8
+PEAK = "peaks.stress_ratio.max_y"  # the largest q/p, a summary scalar of simshear.analysis.report
 
 
 def sweep_cli(out: Path, *args: str, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
@@ -195,13 +196,13 @@ def test_sweep_writes_one_file_per_config_and_runs_csv(reference):
     with (reference / "runs.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == N_RUNS
-    assert {"shear.friction", "shear.normal_stress", "seed", "status", "peak_stress_ratio"} <= set(rows[0])
+    assert {"shear.friction", "shear.normal_stress", "seed", "status", PEAK} <= set(rows[0])
     assert {(r["shear.friction"], r["shear.normal_stress"], r["seed"]) for r in rows} == {
         (f, s, k) for f in ("0.3", "0.5") for s in ("100000.0", "130000.0") for k in ("1", "2")
     }
     for r in rows:
         assert r["status"] == "complete" and r["exit_code"] == "0"
-        assert 0.0 < float(r["peak_stress_ratio"]) < 1.0
+        assert 0.0 < float(r[PEAK]) < 1.0
         assert (reference / f"{r['hash']}.h5").exists()
         stored = cfgmod.loads(h5py.File(reference / f"{r['hash']}.h5")["parameters/config_yaml"][()].decode())
         assert sw.config_hash(stored) == r["hash"]
@@ -210,7 +211,7 @@ def test_sweep_writes_one_file_per_config_and_runs_csv(reference):
     from simshear.analysis.report import analyze_run
 
     first = reference / f"{rows[0]['hash']}.h5"
-    assert float(rows[0]["peak_stress_ratio"]) == analyze_run(first).summary["peak_stress_ratio"]
+    assert float(rows[0][PEAK]) == analyze_run(first).summary["peaks"]["stress_ratio"]["max_y"]
 
 
 def test_second_sweep_does_no_work(reference):
@@ -414,24 +415,24 @@ def test_analyze_sweep_directory(reference, tmp_path):
         timeout=300,
     )
     assert r.returncode == 0, r.stderr
-    assert "n = 2, peak q/p" in r.stdout
+    assert "n = 2, largest q/p = " in r.stdout
     runs = list(csv.DictReader((reference / "runs.csv").open()))
     ens = list(csv.DictReader((out / "ensemble.csv").open()))
     assert len(ens) == 4 and {e["n"] for e in ens} == {"2"}
     for e in ens:
         x = [
-            float(x["peak_stress_ratio"])
+            float(x[PEAK])
             for x in runs
             if (x["shear.friction"], x["shear.normal_stress"])
             == (e["shear.friction"], e["shear.normal_stress"])
         ]
-        assert float(e["peak_stress_ratio"]) == pytest.approx(np.mean(x), rel=1e-12)
-        assert float(e["se_peak_stress_ratio"]) == pytest.approx(np.std(x, ddof=1) / np.sqrt(2), rel=1e-12)
+        assert float(e[PEAK]) == pytest.approx(np.mean(x), rel=1e-12)
+        assert float(e[f"se_{PEAK}"]) == pytest.approx(np.std(x, ddof=1) / np.sqrt(2), rel=1e-12)
     for key in ("shear_friction", "shear_normal_stress"):
         assert (out / f"sweep_{key}.png").stat().st_size > 10_000
     # the runs overlaid by the multi-run analysis, one folder per run
     assert (out / "runs" / "fig04_stress_strain.png").exists()
-    assert len([p for p in (out / "runs").iterdir() if p.is_dir()]) == N_RUNS
+    assert len([p for p in (out / "runs").iterdir() if p.is_dir() and p.name.startswith("tiny_")]) == N_RUNS
 
 
 def test_analyze_of_a_directory_without_runs_csv_exits_4(tmp_path):

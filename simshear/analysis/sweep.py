@@ -37,7 +37,10 @@ __all__ = ["QUANTITIES", "SweepAnalysis", "analyze_sweep", "ensemble_stats", "sw
 
 #: summary scalars drawn against each swept key: (runs.csv column, axis label)
 QUANTITIES = (
-    ("peak_stress_ratio", "peak q/p"),
+    ("first_peak_stress_ratio", "first peak q/p"),
+    ("shear_strain_at_first_peak", "gamma at the first peak"),
+    ("peaks.stress_ratio.max_y", "largest q/p"),
+    ("peak_stress_ratio", "peak q/p"),  # the summary's name before the first-peak analysis
     ("shear_strain_at_peak", "gamma at peak q/p"),
     ("final_stress_ratio", "final q/p"),
     ("final_volumetric_strain", "final eps_v (compression +)"),
@@ -114,9 +117,11 @@ class SweepAnalysis:
         ]
         for d in self.stats:
             where = ", ".join(f"{k}={d[k]}" for k in self.keys if k != REALISATION_KEY) or "all runs"
-            pk, se = d.get("peak_stress_ratio", math.nan), d.get("se_peak_stress_ratio", math.nan)
+            labels = dict(QUANTITIES)
+            q = next((q for q in ("peaks.stress_ratio.max_y", "peak_stress_ratio") if q in d), None)
+            pk, se = (d[q], d[f"se_{q}"]) if q else (math.nan, math.nan)
             err = f" +- {se:.4f}" if math.isfinite(se) else ""
-            out.append(f"  {where}: n = {d['n']}, peak q/p = {pk:.4f}{err}")
+            out.append(f"  {where}: n = {d['n']}, {labels.get(q, 'peak q/p')} = {pk:.4f}{err}")
         out.append(f"wrote {len(self.files)} files to {self.out}")
         return out
 
