@@ -22,7 +22,8 @@ it has one, otherwise started again).
 `exit_code` (0 complete, 3 failed, 130 interrupted, empty otherwise), `message`, then every numeric
 scalar of the run's analysis summary (`simshear.analysis.report.analyze_run`, nested keys joined
 with dots, e.g. `critical_state.M`, `at_strains.1.binned.a`). The summaries are cached in
-`DIR/<hash>.summary.json`, keyed by the run file's size and modification time.
+`DIR/<hash>.summary.json`, keyed by the run file's size and modification time and a digest of the
+analysis code.
 """
 
 from __future__ import annotations
@@ -351,12 +352,22 @@ def flat_scalars(tree: Any, prefix: str = "") -> dict[str, float | int | bool]:
 _NOT_RESULTS = ("file", "output")
 
 
+def _analysis_fingerprint() -> str:
+    """A digest of the analysis code: a cached summary is stale when the analysis has changed."""
+    import simshear.analysis as pkg
+
+    h = hashlib.sha256()
+    for f in sorted(Path(pkg.__file__).parent.glob("*.py")):
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def run_summary(path: Path) -> dict[str, Any]:
     """The numeric scalars of a run's analysis summary (`simshear.analysis.report.analyze_run`), cached
     in `<run>.summary.json` keyed by the run file's size and modification time."""
     cache = path.with_suffix(".summary.json")
     stat = path.stat()
-    key = [stat.st_size, stat.st_mtime_ns]
+    key = [stat.st_size, stat.st_mtime_ns, _analysis_fingerprint()]
     if cache.exists():
         try:
             data = json.loads(cache.read_text())
