@@ -72,9 +72,10 @@ CLAIMS = [
 
 
 def _ms(stat: dict | None, fmt: str) -> str:
-    if not stat or stat.get("n", 0) == 0:
-        return "n/a"
-    return f"{stat['mean']:{fmt}} +- {stat['se']:{fmt}}"
+    if not stat or stat.get("n", 0) == 0 or stat.get("mean") is None:
+        return "n/a"  # no finite value in any run (NaN is written as null)
+    se = stat.get("se")
+    return f"{stat['mean']:{fmt}} +- {se:{fmt}}" if se is not None else f"{stat['mean']:{fmt}}"
 
 
 def _cell(scalars: dict, key, fmt: str) -> str:
@@ -100,7 +101,7 @@ def main(argv: list[str]) -> None:
         cells = []
         for _, j in cols:
             c = j["claims"].get(key)
-            if c is None:
+            if c is None or c.get("value_mean") is None or c.get("value_se") is None:
                 cells.append("n/a")
                 continue
             cells.append(f"{c['holds_in']}/{c['decided']} ({c['value_mean']:{fmt}} +- {c['value_se']:{fmt}})")
