@@ -48,10 +48,11 @@ test-slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
 
-# The paper's dense test end to end: run, then analyse.
+# The paper's dense test end to end: run, then analyse (a rerun replaces out/oda_dense.h5, kept until
+# the new run has written its first data).
 run: $(STAMP)
 	mkdir -p $(OUT)
-	$(BIN)/simshear run configs/oda_dense.yaml -o $(OUT)/oda_dense.h5
+	$(BIN)/simshear run configs/oda_dense.yaml -o $(OUT)/oda_dense.h5 --overwrite
 	$(BIN)/simshear analyze $(OUT)/oda_dense.h5 -o $(OUT)/oda_dense
 
 lint: $(STAMP)
