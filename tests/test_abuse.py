@@ -563,6 +563,13 @@ def test_sigterm_during_start_up_exits_130(delay):
     out, err = proc.communicate(timeout=30)
     if proc.returncode == 0:  # it had finished already (a fast machine): nothing to test at this delay
         pytest.skip(f"validate finished within {delay} s")
+    if proc.returncode == -signal.SIGTERM and b"estimated memory" in out:
+        # the command had printed its last line: the signal came during the interpreter's shutdown,
+        # when CPython has restored the default handlers (seen once in a full suite at 0.6 s); not
+        # start-up, and documented in the README as a limit
+        pytest.skip(
+            f"validate had finished its work within {delay} s; SIGTERM hit the interpreter's shutdown"
+        )
     assert proc.returncode == 130, err
     assert b"Traceback" not in err and b"interrupted" in err
 
