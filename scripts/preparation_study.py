@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from simshear import config as cfgmod
-from simshear.analysis.tensors import major_direction
+from simshear.analysis.boundary import boundary_stress
+from simshear.analysis.ensemble import axial_mean_se
 from simshear.scenes import simple_shear as ss
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "oda_dense.yaml"
@@ -71,39 +72,28 @@ def measure(protocol: str, mu: float, seed: int, cyclic: tuple[float, int] | Non
     sim.st.h0 = ss.height(eng.walls)
     row = ss.observe(eng, cfg, sim.st)
     s = row["stress"]
-    w = eng.walls
-    sxx_w = 0.5 * (abs(w.force[ss.LEFT, 0]) + abs(w.force[ss.RIGHT, 0])) / ss.height(w)
-    syy_w = w.force[ss.TOP, 1] / cfg.specimen.width
+    walls = boundary_stress(row["wall_force"][None], np.array([row["height"]]), cfg.specimen.width)[0]
     p = 0.5 * (s[0, 0] + s[1, 1])
     q = math.hypot(0.5 * (s[0, 0] - s[1, 1]), s[0, 1])
-    c = ss.contact_dict(eng)
-    n = c["normal"][c["j"] >= 0]
-    F = n.T @ n / len(n)  # fabric tensor of all particle-particle contacts
     fc = row["fabric_circle"]
+    ft = row["fabric_all_tensor"]  # tensor (moment) estimator over all particle-particle contacts
     return {
         "protocol": protocol + ("" if not cyclic else f"+cyclic(a={cyclic[0]},n={cyclic[1]})"),
         "mu": mu,
         "seed": seed,
         "e": row["void_ratio"],
         "K0_circle": s[0, 0] / s[1, 1],
-        "K0_walls": sxx_w / syy_w,
+        "K0_walls": walls[0, 0] / walls[1, 1],
         "qp": q / p,
         "a_circle": fc[0],
         "theta_a_circle": math.degrees(fc[1]),
-        # E = (1 + a cos 2(theta - theta_a)) / 2 pi gives a deviatoric fabric tensor of magnitude a / 4
-        "a_all": 4.0 * math.hypot(0.5 * (F[1, 1] - F[0, 0]), F[0, 1]) / (F[0, 0] + F[1, 1]),
-        "theta_a_all": math.degrees(float(major_direction(F))),
+        "a_all": ft[0],
+        "theta_a_all": math.degrees(ft[1]),
         "a_n": row["fabric_all"][2],
         "Z": row["coordination_number"],
         "prep_wall_s": wall,
         "prep_sim_s": eng.time,
     }
-
-
-def _axial_mean(deg: list[float]) -> float:
-    c = sum(math.cos(math.radians(2 * x)) for x in deg)
-    s = sum(math.sin(math.radians(2 * x)) for x in deg)
-    return 0.5 * math.degrees(math.atan2(s, c))
 
 
 def table(rows: list[dict]) -> str:
@@ -124,7 +114,7 @@ def table(rows: list[dict]) -> str:
         th = [r["theta_a_all"] for r in v]
         out.append(
             f"| {proto} | {mu:g} | {len(v)} | {ms(v, 'e')} | {ms(v, 'K0_walls', '.2f')} | {ms(v, 'K0_circle', '.2f')} | "
-            f"{ms(v, 'qp', '.3f')} | {ms(v, 'a_all')} | {_axial_mean(th):+.0f} ({', '.join(f'{x:+.0f}' for x in th)}) | "
+            f"{ms(v, 'qp', '.3f')} | {ms(v, 'a_all')} | {axial_mean_se(th)['mean']:+.0f} ({', '.join(f'{x:+.0f}' for x in th)}) | "
             f"{ms(v, 'a_circle')} | {ms(v, 'a_n')} | {ms(v, 'Z', '.2f')} | {ms(v, 'prep_wall_s', '.2f')} |"
         )
     return "\n".join(out) + "\n\nmean (standard deviation over the seeds); theta_a: axial mean (each seed)\n"

@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 from simshear import config as cfgmod
+from simshear.analysis.boundary import boundary_stress
 from simshear.analysis.tensors import major_direction
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import read_run
 from simshear.scenes import simple_shear as ss
-from simshear.scenes.simple_shear import LEFT, RIGHT, TOP, SimpleShear, contact_dict, height
+from simshear.scenes.simple_shear import TOP, SimpleShear, contact_dict, height
 
 DENSE = "configs/oda_dense.yaml"
 TINY = "configs/tiny.yaml"
@@ -104,13 +105,12 @@ def _specimen(overrides, mu):
 
 
 def _k0_and_fabric(cfg, eng):
-    """K0 = sigma_xx / sigma_yy from the walls, and the fabric tensor of all particle-particle contacts."""
-    w = eng.walls
-    sxx = 0.5 * (abs(w.force[LEFT, 0]) + abs(w.force[RIGHT, 0])) / height(w)
-    syy = w.force[TOP, 1] / cfg.specimen.width
+    """K0 = sigma_xx / sigma_yy from the walls (the side walls are vertical before the shear), and the
+    fabric tensor of all particle-particle contacts."""
+    s = boundary_stress(eng.walls.force[None], np.array([height(eng.walls)]), cfg.specimen.width)[0]
     c = contact_dict(eng)
     n = c["normal"][c["j"] >= 0]
-    return sxx / syy, n.T @ n / len(n)
+    return s[0, 0] / s[1, 1], n.T @ n / len(n)
 
 
 @pytest.fixture(scope="module")

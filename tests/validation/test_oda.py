@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from simshear import config as cfgmod
+from simshear.analysis.boundary import boundary_stress
 from simshear.io.hdf5 import read_run
 from simshear.scenes.simple_shear import SimpleShear
 
@@ -59,8 +60,6 @@ def test_dense_contracts_then_dilates_and_loose_dilates_less(runs):
 @pytest.mark.parametrize("name", ["dense", "loose"])
 def test_specimens_start_in_a_k0_state(runs, name):
     s = runs[name].series
-    f = s["wall_force"][0]  # (4, 2): walls 0 bottom, 1 left, 2 right, 3 top
-    sxx = 0.5 * (abs(f[1, 0]) + abs(f[2, 0])) / s["height"][0]
-    syy = f[3, 1] / runs[name].config.specimen.width
+    sigma = boundary_stress(s["wall_force"][:1], s["height"][:1], runs[name].config.specimen.width)[0]
     assert runs[name].config.specimen.preparation == "oedometric"
-    assert sxx / syy < 0.9
+    assert sigma[0, 0] / sigma[1, 1] < 0.9
