@@ -36,17 +36,6 @@ SUMMARY_KEYS = [
 ]  # fmt: skip
 
 
-@pytest.fixture(scope="session")
-def tiny_run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("run") / "tiny.h5"
-    subprocess.run(
-        [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out), "--quiet"],
-        check=True,
-        cwd=ROOT,
-    )
-    return out
-
-
 def _cli(*args):
     return subprocess.run(
         [sys.executable, "-m", "simshear", *map(str, args)], capture_output=True, text=True, cwd=ROOT

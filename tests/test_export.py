@@ -25,17 +25,6 @@ HAS_VTK = importlib.util.find_spec("vtk") is not None
 FLOAT32 = 1e-7  # m: a position of at most 0.3 m in float32 (GSD stores single precision)
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("run") / "tiny.h5"
-    subprocess.run(
-        [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out), "--quiet"],
-        check=True,
-        cwd=ROOT,
-    )
-    return out
-
-
 def _slab(item: ET.Element, base: Path) -> np.ndarray:
     """Evaluate an XDMF DataItem (HDF or HyperSlab of an HDF item) as a reader would."""
     if item.get("ItemType") == "HyperSlab":

@@ -9,7 +9,6 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -35,17 +34,6 @@ PV_REASON = (
     else ""
 )
 FLOAT32 = 1e-7  # m: positions of at most 0.3 m in single precision
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("run") / "tiny.h5"
-    subprocess.run(
-        [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out), "--quiet"],
-        check=True,
-        cwd=ROOT,
-    )
-    return out
 
 
 @pytest.mark.skipif(not HAS_OVITO, reason="ovito not installed (pip install 'simshear[readers]')")

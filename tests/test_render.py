@@ -25,17 +25,6 @@ HAS_FFMPEG = HAS_IMAGEIO and importlib.util.find_spec("imageio_ffmpeg") is not N
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("run") / "tiny.h5"
-    subprocess.run(
-        [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out), "--quiet"],
-        check=True,
-        cwd=ROOT,
-    )
-    return out
-
-
-@pytest.fixture(scope="module")
 def no_frames_run(tmp_path_factory) -> Path:
     """A run file as a run killed before its first frame leaves it: parameters and status, no frame."""
     p = tmp_path_factory.mktemp("empty") / "empty.h5"
