@@ -35,6 +35,7 @@ __all__ = [
     "eq21",
     "eq22",
     "local_derivative",
+    "window_slices",
     "rate_ratio",
     "strain_path",
     "stress_dilatancy",
@@ -49,6 +50,20 @@ class Derivative:
     dydx: np.ndarray
     stderr: np.ndarray
     n_points: np.ndarray
+
+
+def window_slices(x, xs, width: float, lo_lim: float, hi_lim: float) -> tuple[np.ndarray, np.ndarray]:
+    """Index ranges [a, b) into the sorted samples ``xs`` of the window [x - w/2, x + w/2] around each
+    x (T,), shifted to stay inside [lo_lim, hi_lim] (at most ``width`` wide there): the windows of the
+    local fits (:func:`local_derivative`, :func:`simshear.analysis.peaks.local_quadratic_smooth`)."""
+    x = np.asarray(x, dtype=float)
+    lo, hi = x - 0.5 * width, x + 0.5 * width
+    low_end, high_end = lo < lo_lim, ~(lo < lo_lim) & (hi > hi_lim)
+    lo, hi = (
+        np.where(low_end, lo_lim, np.where(high_end, np.maximum(hi_lim - width, lo_lim), lo)),
+        np.where(low_end, np.minimum(lo_lim + width, hi_lim), np.where(high_end, hi_lim, hi)),
+    )
+    return np.searchsorted(xs, lo, side="left"), np.searchsorted(xs, hi, side="right")
 
 
 def local_derivative(x, y, width: float, order: int = 2) -> Derivative:
@@ -76,17 +91,9 @@ def local_derivative(x, y, width: float, order: int = 2) -> Derivative:
         return Derivative(x, out, se, npts)
     good = np.isfinite(y)
     xg, yg = x[good], y[good]
-    lo_lim, hi_lim = x[0], x[-1]
-    half = 0.5 * width
+    starts, ends = window_slices(x, xg, width, x[0], x[-1])
     for k in range(T):
-        lo = x[k] - half
-        hi = x[k] + half
-        if lo < lo_lim:
-            lo, hi = lo_lim, min(lo_lim + width, hi_lim)
-        elif hi > hi_lim:
-            lo, hi = max(hi_lim - width, lo_lim), hi_lim
-        a = np.searchsorted(xg, lo, side="left")
-        b = np.searchsorted(xg, hi, side="right")
+        a, b = int(starts[k]), int(ends[k])
         n = b - a
         npts[k] = n
         if n < order + 2:

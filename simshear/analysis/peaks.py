@@ -39,6 +39,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from simshear.analysis.dilatancy import window_slices
+
 __all__ = ["Peaks", "find_peaks", "local_quadratic_smooth", "peak_window"]
 
 DROP_FACTOR = 3.0
@@ -73,17 +75,11 @@ def local_quadratic_smooth(x, y, width: float) -> np.ndarray:
         return out
     if np.any(np.diff(xg) < 0):
         raise ValueError("x must be non-decreasing")
-    lo_lim, hi_lim = xg[0], xg[-1]
+    starts, ends = window_slices(x, xg, width, xg[0], xg[-1])
     for k in range(x.size):
         if not np.isfinite(x[k]):
             continue
-        lo, hi = x[k] - 0.5 * width, x[k] + 0.5 * width
-        if lo < lo_lim:
-            lo, hi = lo_lim, min(lo_lim + width, hi_lim)
-        elif hi > hi_lim:
-            lo, hi = max(hi_lim - width, lo_lim), hi_lim
-        a = np.searchsorted(xg, lo, side="left")
-        b = np.searchsorted(xg, hi, side="right")
+        a, b = int(starts[k]), int(ends[k])
         if b - a < 4:
             continue
         u = (xg[a:b] - x[k]) / width
