@@ -31,14 +31,9 @@ def packed_engine(threads=1, n=150, seed=2, **kw):
     return Engine(p, w, **args)
 
 
-def test_fast_forces_match_naive_loop():
-    e = packed_engine()
-    e.run(30)  # build up tangential springs, some of them sliding
-    pp, pw = history_dicts(e)
-    assert sum(1 for v in pp.values() if v != 0.0) > 50
-    before = e.particles.copy()
-    walls = e.walls.copy()
-    params = dict(
+def _naive_params(e) -> dict:
+    """The engine's contact parameters as the naive twin (tests/naive.py) takes them."""
+    return dict(
         kn_pp=e.kn_pp,
         ks_pp=e.ks_pp,
         mu_pp=e.mu_pp,
@@ -48,7 +43,16 @@ def test_fast_forces_match_naive_loop():
         dt=e.dt,
         gravity=e.gravity,
     )
-    f_ref, m_ref = forces(before, pp, params, walls, pw)
+
+
+def test_fast_forces_match_naive_loop():
+    e = packed_engine()
+    e.run(30)  # build up tangential springs, some of them sliding
+    pp, pw = history_dicts(e)
+    assert sum(1 for v in pp.values() if v != 0.0) > 50
+    before = e.particles.copy()
+    walls = e.walls.copy()
+    f_ref, m_ref = forces(before, pp, _naive_params(e), walls, pw)
     e.run(1)
     f, m = e.particles.force, e.particles.moment
     # same arithmetic up to summation order and fastmath contraction: 1e-12 of the largest force
@@ -130,17 +134,7 @@ def test_parallel_step_matches_naive_after_radius_growth(threads):
         probe._rebuild_now()
         grew += _windows(probe, threads) > w0
         pp, pw = history_dicts(probe)
-        params = dict(
-            kn_pp=e.kn_pp,
-            ks_pp=e.ks_pp,
-            mu_pp=e.mu_pp,
-            kn_pw=e.kn_pw,
-            ks_pw=e.ks_pw,
-            mu_pw=e.mu_pw,
-            dt=e.dt,
-            gravity=e.gravity,
-        )
-        f_ref, m_ref = forces(before, pp, params, e.walls.copy(), pw)
+        f_ref, m_ref = forces(before, pp, _naive_params(e), e.walls.copy(), pw)
         e.run(1)
         ref.run(1)
         # the same arithmetic up to summation order (see test_fast_forces_match_naive_loop); moments on
