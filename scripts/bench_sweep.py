@@ -70,6 +70,15 @@ def main() -> int:
     chosen = [e.strip() for e in args.executors.split(",")]
     simshear = [sys.executable, "-m", "simshear"]
     results = []
+
+    def record(what: str, rnd: int, runs: int | None, cmd: list[str]) -> None:
+        wall, l0, l1, psi = timed(cmd)
+        rec = {"what": what, "round": rnd, "runs": runs, "wall_s": wall, "load_before": l0, "load_after": l1}
+        rec["cpu_pressure_before"] = psi
+        results.append(rec)
+        if args.json:
+            print(json.dumps(rec), flush=True)
+
     work = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         for rnd in range(args.rounds):
@@ -86,19 +95,7 @@ def main() -> int:
                     "-q",
                     *EXECUTORS[name],
                 ]
-                wall, l0, l1, psi = timed(cmd)
-                rec = {
-                    "what": f"sweep {name}",
-                    "round": rnd,
-                    "runs": args.runs,
-                    "wall_s": wall,
-                    "load_before": l0,
-                    "load_after": l1,
-                    "cpu_pressure_before": psi,
-                }
-                results.append(rec)
-                if args.json:
-                    print(json.dumps(rec), flush=True)
+                record(f"sweep {name}", rnd, args.runs, cmd)
                 if args.keep is not None and name == "-j 2" and not args.keep.exists():
                     shutil.move(out, args.keep)
                 else:
@@ -107,19 +104,7 @@ def main() -> int:
                 for j in ("1", "2"):
                     out = work / f"study_r{rnd}_j{j}"
                     cmd = [*simshear, "study", args.config, *STUDY, "-o", str(out), "-q", "-j", j]
-                    wall, l0, l1, psi = timed(cmd)
-                    rec = {
-                        "what": f"study -j {j}",
-                        "round": rnd,
-                        "runs": None,
-                        "wall_s": wall,
-                        "load_before": l0,
-                        "load_after": l1,
-                        "cpu_pressure_before": psi,
-                    }
-                    results.append(rec)
-                    if args.json:
-                        print(json.dumps(rec), flush=True)
+                    record(f"study -j {j}", rnd, None, cmd)
                     shutil.rmtree(out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
