@@ -328,6 +328,31 @@ def config_digest(config_yaml: str) -> str:
     return hashlib.sha256(config_yaml.encode("utf-8")).hexdigest()
 
 
+#: the groups of a run file that hold its results (not its metadata, status or checkpoint)
+RESULT_GROUPS = ("observables", "particles", "simshear/contacts", "simshear/walls")
+
+
+def results_digest(path: str | Path) -> dict[str, str]:
+    """SHA-256 of every result dataset of a run file (series, frames, contact and wall frames), by
+    dataset path, plus "all" over them in path order: two runs with equal digests wrote bit-identical
+    results. Used to pin the kernels' floating-point behaviour (tests/test_digest.py) and to compare a
+    run before and after a refactoring (scripts/run_digest.py)."""
+    out: dict[str, str] = {}
+    with h5py.File(path, "r") as f:
+        names: list[str] = []
+        for g in RESULT_GROUPS:
+            if g in f:
+                f[g].visititems(lambda k, v, g=g: names.append(f"{g}/{k}") if isinstance(v, h5py.Dataset) else None)
+        total = hashlib.sha256()
+        for name in sorted(names):
+            a = np.ascontiguousarray(f[name][()])
+            h = hashlib.sha256(str((a.dtype.str, a.shape)).encode() + a.tobytes()).hexdigest()
+            out[name] = h
+            total.update(f"{name}:{h};".encode())
+    out["all"] = total.hexdigest()
+    return out
+
+
 def _write_error(path: Path, exc: BaseException, doing: str) -> RunFileError:
     text = str(exc).strip()
     reason = getattr(exc, "strerror", None) or (text.splitlines()[-1] if text else type(exc).__name__)
