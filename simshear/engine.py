@@ -397,6 +397,42 @@ class Engine:
         self.particles.fixed[:] = np.asarray(fixed, dtype=bool)
         self._derive_inverse()
 
+    # ------------------------------------------------------------------ what scenes may change
+    def request_rebuild(self) -> None:
+        """Have the neighbour and wall-candidate lists rebuilt before the next step (after moving walls
+        or particles by hand, or changing radii). The contact history is carried over by partner."""
+        self.ist[I_REBUILD] = 1
+
+    def set_radii(self, radius) -> None:
+        """Set the radii (N,) m, internal order; masses and moments of inertia stay as they are (the
+        preparation grows disks at constant mass). The lists are rebuilt before the next step."""
+        radius = np.asarray(radius, dtype=np.float64)
+        if radius.shape != self.particles.radius.shape or not np.all(radius > 0):
+            raise ValueError(f"radius must be {self.particles.radius.shape} values > 0 m")
+        self.particles.radius[:] = radius
+        self.request_rebuild()
+
+    def translate_wall(self, k: int, shift) -> None:
+        """Translate wall k with its pivot by shift (2,) m; the lists are rebuilt before the next step."""
+        d = np.asarray(shift, dtype=np.float64).reshape(2)
+        w = self.walls
+        w.p0[k] += d
+        w.p1[k] += d
+        w.pivot[k] += d
+        self.request_rebuild()
+
+    def reset_energy(self) -> None:
+        """Start the energy budget afresh from the current state (the boundary work, dissipations and
+        changes of `energy()` then count from here; used at the start of a stage)."""
+        self.energy_acc[:] = 0.0
+        self.energy_ref[:] = (self.kinetic_energy(), self.elastic_energy())
+
+    @property
+    def reference_energy(self) -> dict[str, float]:
+        """Kinetic and elastic energy (J per m) at the start of the budget (construction or the last
+        `reset_energy`)."""
+        return {"kinetic": float(self.energy_ref[0]), "elastic": float(self.energy_ref[1])}
+
     def warmup(self) -> float:
         """Compile (or load from cache) the kernels this engine uses; returns seconds (also `compile_s`)."""
         self.compile_s = warmup(self.threads)
