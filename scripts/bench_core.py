@@ -28,8 +28,6 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from simshear.core.loop import I_REBUILD  # noqa: E402
 from simshear.engine import Engine, warmup  # noqa: E402
 from simshear.state import Particles, Walls  # noqa: E402
 
@@ -102,7 +100,7 @@ def make_packing(n: int, seed: int = 0, target_phi: float = 0.85, verbose: bool 
         q.mass[:] = RHO * np.pi * q.radius**2
         q.inertia[:] = 0.5 * q.mass * q.radius**2
         e._derive_inverse()
-        e.ist[I_REBUILD] = 1
+        e.request_rebuild()
         e.run(150)
     e.mu_pp = e.mu_pw = MU
     return _quench_and_save(e, n, lo, hi, f, t_start, verbose, {})

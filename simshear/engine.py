@@ -25,45 +25,18 @@ import numpy as np
 
 from simshear.core import GHOST_GROW, OK, SLOT_OVERFLOW, WALL_OVERFLOW, NumericalError
 from simshear.core.integrate import critical_timestep
-from simshear.core.loop import (
-    E_BOUNDARY,
-    E_DAMPING,
-    E_DASHPOT,
-    E_FRICTION,
-    E_GRAVITY,
-    I_NEED_SLOTS,
-    I_NEED_WC,
-    I_NREBUILD,
-    I_REBUILD,
-    I_STATUS,
-    I_STEP,
-    NENERGY,
-    NIST,
-    NPRM,
-    P_ALPHA,
-    P_BX0,
-    P_BX1,
-    P_BY0,
-    P_BY1,
-    P_CBN_PP,
-    P_CBN_PW,
-    P_CBT_PP,
-    P_CBT_PW,
-    P_DT,
-    P_GX,
-    P_GY,
-    P_KN_PP,
-    P_KN_PW,
-    P_KS_PP,
-    P_KS_PW,
-    P_MU_PP,
-    P_MU_PW,
-    P_OVFRAC,
-    P_SKIN,
-    evaluate_contacts,
-    run_parallel,
-    run_serial,
+from simshear.core.layout import (
+    COUNTER_FIELDS,
+    COUNTERS,
+    ENERGY,
+    ENERGY_FIELDS,
+    Bodies,
+    Lists,
+    WallSet,
+    params,
+    records,
 )
+from simshear.core.loop import evaluate_contacts, run_parallel, run_serial
 from simshear.core.neighbors import rebuild, spatial_order
 from simshear.state import ContactHistory, ContactList, Particles, Walls
 
@@ -194,10 +167,10 @@ class Engine:
         self.history = ContactHistory.allocate(particles.n, walls.n, int(slots), wcap)
         self._scratch = ContactHistory.allocate(particles.n, walls.n, int(slots), wcap)
         self._acc = np.zeros((particles.n, 3))
-        self.energy_acc = np.zeros(NENERGY)
-        self.clock = np.zeros(1)
-        self.ist = np.zeros(NIST, dtype=np.int64)
-        self.ist[I_REBUILD] = 1
+        self._energy = np.zeros(1, dtype=ENERGY)
+        self._ctr = np.zeros(1, dtype=COUNTERS)
+        self._ctr["rebuild"] = 1
+        self._no_records = records(0)
         self.compile_s = None
         self._rebuild_now()
         self.energy_ref = np.array([self.kinetic_energy(), self.elastic_energy()])
@@ -246,70 +219,34 @@ class Engine:
         self.energy_ref[0] *= factor
 
     def _prm(self) -> np.ndarray:
-        prm = np.zeros(NPRM)
-        prm[P_KN_PP], prm[P_KS_PP], prm[P_MU_PP] = self.kn_pp, self.ks_pp, self.mu_pp
-        prm[P_KN_PW], prm[P_KS_PW], prm[P_MU_PW] = self.kn_pw, self.ks_pw, self.mu_pw
-        prm[P_CBN_PP] = 2.0 * self.beta_n * math.sqrt(self.kn_pp)
-        prm[P_CBT_PP] = 2.0 * self.beta_t * math.sqrt(self.ks_pp)
-        prm[P_CBN_PW] = 2.0 * self.beta_n * math.sqrt(self.kn_pw)
-        prm[P_CBT_PW] = 2.0 * self.beta_t * math.sqrt(self.ks_pw)
-        prm[P_ALPHA] = self.alpha
-        prm[P_GX], prm[P_GY] = self.gravity
-        prm[P_DT] = self.dt
-        prm[P_SKIN] = self.skin
-        prm[P_OVFRAC] = self.overlap_limit
-        if self.bbox is None:
-            prm[P_BX0] = prm[P_BY0] = -np.inf
-            prm[P_BX1] = prm[P_BY1] = np.inf
-        else:
-            prm[P_BX0], prm[P_BY0], prm[P_BX1], prm[P_BY1] = self.bbox
-        return prm
-
-    def _grow(self, slots=None, wall_capacity=None):
-        self.history = self.history.grown(slots, wall_capacity)
-        self._scratch = ContactHistory.allocate(
-            self.particles.n, self.walls.n, self.history.slots, self.history.wc_p.shape[0]
+        """The kernels' PARAMS (see `simshear.core.layout`) from the current settings."""
+        box = (-np.inf, -np.inf, np.inf, np.inf) if self.bbox is None else tuple(self.bbox)
+        return params(
+            kn_pp=self.kn_pp,
+            ks_pp=self.ks_pp,
+            mu_pp=self.mu_pp,
+            cbn_pp=2.0 * self.beta_n * math.sqrt(self.kn_pp),
+            cbt_pp=2.0 * self.beta_t * math.sqrt(self.ks_pp),
+            kn_pw=self.kn_pw,
+            ks_pw=self.ks_pw,
+            mu_pw=self.mu_pw,
+            cbn_pw=2.0 * self.beta_n * math.sqrt(self.kn_pw),
+            cbt_pw=2.0 * self.beta_t * math.sqrt(self.ks_pw),
+            alpha=self.alpha,
+            gx=self.gravity[0],
+            gy=self.gravity[1],
+            dt=self.dt,
+            skin=self.skin,
+            overlap_limit=self.overlap_limit,
+            xmin=box[0],
+            ymin=box[1],
+            xmax=box[2],
+            ymax=box[3],
         )
 
-    def _rebuild_now(self):
-        """Rebuild the lists now if flagged (the same rebuild the next step would do)."""
-        h, s, w, p = self.history, self._scratch, self.walls, self.particles
-        while self.ist[I_REBUILD]:
-            st, ns, nc = rebuild(
-                p.pos,
-                p.radius,
-                self.skin,
-                h.nbr,
-                h.cnt,
-                h.ft,
-                s.nbr,
-                s.cnt,
-                s.ft,
-                h.x_build,
-                h.wc_p,
-                h.wc_w,
-                h.wc_ft,
-                h.wc_n,
-                s.wc_p,
-                s.wc_w,
-                s.wc_ft,
-                w.p0,
-                w.p1,
-                h.wall_disp,
-            )
-            if st == SLOT_OVERFLOW:
-                self._grow(slots=int(ns) + 4)
-                h, s = self.history, self._scratch
-            elif st == WALL_OVERFLOW:
-                self._grow(wall_capacity=2 * int(nc))
-                h, s = self.history, self._scratch
-            else:
-                self.ist[I_REBUILD] = 0
-                self.ist[I_NREBUILD] += 1
-
-    def _args(self):
-        p, w, h, s = self.particles, self.walls, self.history, self._scratch
-        return (
+    def _bodies(self) -> Bodies:
+        p = self.particles
+        return Bodies(
             p.pos,
             p.vel,
             p.rot,
@@ -321,40 +258,38 @@ class Engine:
             p.force,
             p.moment,
             self._acc,
-            h.nbr,
-            h.cnt,
-            h.ft,
-            h.x_build,
-            s.nbr,
-            s.cnt,
-            s.ft,
-            h.wc_p,
-            h.wc_w,
-            h.wc_ft,
-            h.wc_n,
-            s.wc_p,
-            s.wc_w,
-            s.wc_ft,
-            w.p0,
-            w.p1,
-            w.vel,
-            w.omega,
-            w.pivot,
-            w.servo_dir,
-            w.servo_target,
-            w.servo_gain,
-            w.servo_vmax,
-            w.follow_rate,
-            w.follow_yref,
-            w.force,
-            w.moment,
-            w.ncontacts,
-            h.wall_disp,
-            self._prm(),
-            self.energy_acc,
-            self.ist,
-            self.clock,
         )
+
+    @staticmethod
+    def _lists(h: ContactHistory) -> Lists:
+        return Lists(*(getattr(h, f) for f in Lists._fields))
+
+    def _wallset(self) -> WallSet:
+        return WallSet(*(getattr(self.walls, f) for f in WallSet._fields))
+
+    def _grow(self, slots=None, wall_capacity=None):
+        self.history = self.history.grown(slots, wall_capacity)
+        self._scratch = ContactHistory.allocate(
+            self.particles.n, self.walls.n, self.history.slots, self.history.wc_p.shape[0]
+        )
+
+    def _rebuild_now(self):
+        """Rebuild the lists now if flagged (the same rebuild the next step would do)."""
+        while self._ctr[0]["rebuild"]:
+            st, ns, nc = rebuild(
+                self._bodies(),
+                self._lists(self.history),
+                self._lists(self._scratch),
+                self._wallset(),
+                self.skin,
+            )
+            if st == SLOT_OVERFLOW:
+                self._grow(slots=int(ns) + 4)
+            elif st == WALL_OVERFLOW:
+                self._grow(wall_capacity=2 * int(nc))
+            else:
+                self._ctr["rebuild"] = 0
+                self._ctr["n_rebuild"] += 1
 
     def _check_arrays(self):
         p = self.particles
@@ -381,16 +316,17 @@ class Engine:
     @property
     def step(self) -> int:
         """Number of steps done."""
-        return int(self.ist[I_STEP])
+        return int(self._ctr[0]["step"])
 
     @property
     def time(self) -> float:
         """Simulated time, s."""
-        return float(self.clock[0])
+        return float(self._ctr[0]["time"])
 
     @property
     def n_rebuilds(self) -> int:
-        return int(self.ist[I_NREBUILD])
+        """Number of neighbour-list builds so far."""
+        return int(self._ctr[0]["n_rebuild"])
 
     def set_fixed(self, fixed) -> None:
         """Change which particles are fixed (fixed (N,) bool, internal order)."""
@@ -401,7 +337,7 @@ class Engine:
     def request_rebuild(self) -> None:
         """Have the neighbour and wall-candidate lists rebuilt before the next step (after moving walls
         or particles by hand, or changing radii). The contact history is carried over by partner."""
-        self.ist[I_REBUILD] = 1
+        self._ctr["rebuild"] = 1
 
     def set_radii(self, radius) -> None:
         """Set the radii (N,) m, internal order; masses and moments of inertia stay as they are (the
@@ -424,7 +360,7 @@ class Engine:
     def reset_energy(self) -> None:
         """Start the energy budget afresh from the current state (the boundary work, dissipations and
         changes of `energy()` then count from here; used at the start of a stage)."""
-        self.energy_acc[:] = 0.0
+        self._energy[0] = 0.0
         self.energy_ref[:] = (self.kinetic_energy(), self.elastic_energy())
 
     @property
@@ -447,18 +383,28 @@ class Engine:
         self._check_arrays()
         left = nsteps
         while left > 0:
+            args = (
+                self._bodies(),
+                self._lists(self.history),
+                self._lists(self._scratch),
+                self._wallset(),
+                self._prm(),
+                self._energy,
+                self._ctr,
+                self._no_records,
+            )
             if self.threads > 1:
                 numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
-                nch = self.threads
-                done = run_parallel(left, *self._args(), nch)
+                done = run_parallel(left, *args, self.threads)
             else:
-                done = run_serial(left, *self._args())
+                done = run_serial(left, *args)
             left -= done
-            st = int(self.ist[I_STATUS])
+            c = self._ctr[0]
+            st = int(c["status"])
             if st == SLOT_OVERFLOW:
-                self._grow(slots=int(self.ist[I_NEED_SLOTS]) + 4)
+                self._grow(slots=int(c["need_slots"]) + 4)
             elif st == WALL_OVERFLOW:
-                self._grow(wall_capacity=2 * int(self.ist[I_NEED_WC]))
+                self._grow(wall_capacity=2 * int(c["need_wall_capacity"]))
             elif st == GHOST_GROW:  # lists rebuilt, step not begun: the next call sizes its buffer
                 continue
             elif st != OK:
@@ -484,58 +430,10 @@ class Engine:
 
     def _evaluate(self):
         self._rebuild_now()
-        p, w, h = self.particles, self.walls, self.history
-        cap = p.n * h.slots + int(h.wc_n[0])
-        ci = np.empty(cap, dtype=np.int64)
-        cj = np.empty(cap, dtype=np.int64)
-        point = np.empty((cap, 2))
-        normal = np.empty((cap, 2))
-        fn = np.empty(cap)
-        ft = np.empty(cap)
-        sl = np.empty(cap, dtype=np.bool_)
-        ov = np.empty(cap)
-        m, e_el = evaluate_contacts(
-            p.pos,
-            p.vel,
-            p.omega,
-            p.radius,
-            p.mass,
-            self._invm,
-            self._invI,
-            p.force,
-            p.moment,
-            h.nbr,
-            h.cnt,
-            h.ft,
-            h.wc_p,
-            h.wc_w,
-            h.wc_ft,
-            int(h.wc_n[0]),
-            w.p0,
-            w.p1,
-            w.vel,
-            w.omega,
-            w.pivot,
-            self._prm(),
-            ci,
-            cj,
-            point,
-            normal,
-            fn,
-            ft,
-            sl,
-            ov,
-        )
-        return ContactList(
-            ci[:m].copy(),
-            cj[:m].copy(),
-            point[:m].copy(),
-            normal[:m].copy(),
-            fn[:m].copy(),
-            ft[:m].copy(),
-            sl[:m].copy(),
-            ov[:m].copy(),
-        ), e_el
+        h = self.history
+        rec = records(self.particles.n * h.slots + int(h.wc_n[0]))
+        m, e_el = evaluate_contacts(self._bodies(), self._lists(h), self._wallset(), self._prm(), rec)
+        return ContactList(*(a[:m].copy() for a in rec)), e_el
 
     def coordination_number(self, exclude_rattlers: bool = False) -> float:
         """Mean number of particle-particle contacts per particle (2 M_pp / N)."""
@@ -564,19 +462,16 @@ class Engine:
     def energy(self) -> dict:
         """Energy budget since construction (J per m of thickness):
         boundary_work + gravity_work = d_kinetic + d_elastic + friction + damping + dashpot + error."""
-        e = self.energy_acc
         ek, eel = self.kinetic_energy(), self.elastic_energy()
-        out = {
-            "boundary_work": float(e[E_BOUNDARY]),
-            "gravity_work": float(e[E_GRAVITY]),
-            "friction": float(e[E_FRICTION]),
-            "damping": float(e[E_DAMPING]),
-            "dashpot": float(e[E_DASHPOT]),
-            "kinetic": ek,
-            "elastic": eel,
-            "d_kinetic": ek - float(self.energy_ref[0]),
-            "d_elastic": eel - float(self.energy_ref[1]),
-        }
+        out = {name: float(self._energy[0][name]) for name in ENERGY_FIELDS}
+        out.update(
+            {
+                "kinetic": ek,
+                "elastic": eel,
+                "d_kinetic": ek - float(self.energy_ref[0]),
+                "d_elastic": eel - float(self.energy_ref[1]),
+            }
+        )
         out["error"] = (
             out["boundary_work"]
             + out["gravity_work"]
@@ -603,10 +498,11 @@ class Engine:
             for f in fields(obj):
                 d[f"{prefix}/{f.name}"] = getattr(obj, f.name).copy()
         d["ids"] = self.ids.copy()
-        d["energy_acc"] = self.energy_acc.copy()
+        # the layouts of schema 1: energy_acc (5,) and ist (6,) in the field order of ENERGY and COUNTERS
+        d["energy_acc"] = np.array([self._energy[0][f] for f in ENERGY_FIELDS])
         d["energy_ref"] = self.energy_ref.copy()
-        d["clock"] = self.clock.copy()
-        d["ist"] = self.ist.copy()
+        d["clock"] = np.array([self._ctr[0]["time"]])
+        d["ist"] = np.array([self._ctr[0][f] for f in COUNTER_FIELDS], dtype=np.int64)
         d["gravity"] = self.gravity.copy()
         d["bbox"] = np.full(4, np.nan) if self.bbox is None else self.bbox.copy()
         for k in _SCALARS:
@@ -630,10 +526,15 @@ class Engine:
             e.particles.n, e.walls.n, e.history.slots, e.history.wc_p.shape[0]
         )
         e.ids = np.array(d["ids"])
-        e.energy_acc = np.array(d["energy_acc"])
+        e._energy = np.zeros(1, dtype=ENERGY)
+        for f, v in zip(ENERGY_FIELDS, np.asarray(d["energy_acc"]), strict=True):
+            e._energy[f] = v
         e.energy_ref = np.array(d["energy_ref"])
-        e.clock = np.array(d["clock"])
-        e.ist = np.array(d["ist"])
+        e._ctr = np.zeros(1, dtype=COUNTERS)
+        for f, v in zip(COUNTER_FIELDS, np.asarray(d["ist"]), strict=True):
+            e._ctr[f] = v
+        e._ctr["time"] = np.asarray(d["clock"])[0]
+        e._no_records = records(0)
         e.gravity = np.array(d["gravity"])
         bbox = np.array(d["bbox"])
         e.bbox = None if np.all(np.isnan(bbox)) else bbox

@@ -115,7 +115,6 @@ def test_parallel_step_matches_naive_after_radius_growth(threads):
     The buffer reallocated there kept its old size (numba's array analysis), so the sweep wrote past
     its end and the ghost forces of that step were lost or misplaced (forces off by 7e4 N, then
     non-finite positions, before the fix). 30 disks in 3-7 chunks of 4-10."""
-    from simshear.core.loop import I_REBUILD
 
     e = packed_engine(threads=threads, n=30, seed=4)
     ref = packed_engine(threads=1, n=30, seed=4)
@@ -126,7 +125,7 @@ def test_parallel_step_matches_naive_after_radius_growth(threads):
         w0 = _windows(e, threads)
         for eng in (e, ref):
             eng.particles.radius[:] = full * scale
-            eng.ist[I_REBUILD] = 1
+            eng.request_rebuild()
         before = e.particles.copy()
         # the springs and windows after the rebuild, read from a copy: `e` itself must enter the
         # kernel with its old lists, as the preparation's engine does

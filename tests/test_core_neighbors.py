@@ -5,7 +5,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import pairs_within, random_packing, wall_pairs_within
 
-from simshear.core.loop import I_REBUILD
 from simshear.engine import Engine
 from simshear.state import Particles, Walls
 
@@ -56,7 +55,7 @@ def test_history_carried_over_a_rebuild():
     e.run(20)
     before = e.contacts()
     nb = e.n_rebuilds
-    e.ist[I_REBUILD] = 1  # force a rebuild now: the springs must follow their partners
+    e.request_rebuild()  # force a rebuild now: the springs must follow their partners
     after = e.contacts()
     assert e.n_rebuilds == nb + 1
 

@@ -30,10 +30,10 @@ import math
 
 from numba import njit
 
-from simshear.core.flags import JIT, JIT_INLINE
+from simshear.core.flags import JIT
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def linear_contact(overlap, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt):
     """One contact, one step.
 
@@ -54,7 +54,7 @@ def linear_contact(overlap, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt):
     return fn, ftr - ct * vtd, ftr, False, 0.0, (cn * vnd * vnd + ct * vtd * vtd) * dt
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def dashpot_weight(overlap, vnd, dt):
     """Fraction of the impulse window [t - dt/2, t + dt/2] of the current step during which the contact
     exists, for the dashpot force that jumps at onset and separation. overlap/|vn| is the time since
@@ -71,3 +71,39 @@ def dashpot_weight(overlap, vnd, dt):
 def damping_coefficients(beta_n, beta_t, kn, ks):
     """2 beta sqrt(k): multiply by sqrt(m_eff) to get the dashpot coefficient in N s/m."""
     return 2.0 * beta_n * math.sqrt(kn), 2.0 * beta_t * math.sqrt(ks)
+
+
+@njit(**JIT)
+def pair_contact(
+    dx, dy, d2, rs, ri, rj, dvx, dvy, wi, wj, ft_old, law, dashpot, dt, adx, ady, awi, awj, sinv
+):
+    """Geometry and law of one particle pair in contact (d2 < rs^2), scalars only (nothing is
+    reference-counted in the hot loop). (dx, dy) = x_j - x_i m, d2 its square, rs = r_i + r_j m,
+    (dvx, dvy) = v_j - v_i m/s, wi, wj rad/s, ft_old N the stored spring, law a `Law`. With a dashpot,
+    (adx, ady) is the change of the relative velocity and awi, awj of the spins over half a step
+    estimated from the last step's forces, sinv = 1/m_i + 1/m_j.
+    Returns (Fx, Fy on j N, fn N, ft N, arm_i m, arm_j m, spring to store N, overlap m, d_friction J,
+    d_dashpot J, sliding, nx, ny)."""
+    d = math.sqrt(d2)
+    inv = 1.0 / d
+    nx = dx * inv
+    ny = dy * inv
+    ov = rs - d
+    ai = ri - 0.5 * ov
+    aj = rj - 0.5 * ov
+    vn = dvx * nx + dvy * ny
+    vt = dvy * nx - dvx * ny - (wi * ai + wj * aj)
+    cn = 0.0
+    ct = 0.0
+    vnd = vn
+    vtd = vt
+    if dashpot and sinv > 0.0:
+        ex = dvx + adx
+        ey = dvy + ady
+        vnd = ex * nx + ey * ny
+        vtd = ey * nx - ex * ny - ((wi + awi) * ai + (wj + awj) * aj)
+        sm = dashpot_weight(ov, vnd, dt) / math.sqrt(sinv)
+        cn = law.cbn * sm
+        ct = law.cbt * sm
+    fn, ft, fts, sl, df, dd = linear_contact(ov, vn, vt, vnd, vtd, ft_old, law.kn, law.ks, law.mu, cn, ct, dt)
+    return fn * nx - ft * ny, fn * ny + ft * nx, fn, ft, ai, aj, fts, ov, df, dd, sl, nx, ny

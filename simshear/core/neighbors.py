@@ -165,170 +165,69 @@ def _max_radius(rad):
 
 
 @njit(**JIT)
-def rebuild(
-    pos,
-    rad,
-    skin,
-    nbr,
-    cnt,
-    ft,
-    nbr_s,
-    cnt_s,
-    ft_s,
-    xb,
-    wc_p,
-    wc_w,
-    wc_ft,
-    wc_n,
-    wc_p_s,
-    wc_w_s,
-    wc_ft_s,
-    p0,
-    p1,
-    wdisp,
-):
-    """Serial rebuild of both lists into the scratch arrays, copied back if nothing overflowed.
-    Returns (status, needed slots, needed wall capacity); the old lists are untouched on overflow."""
+def rebuild(b, h, s, w, skin):
+    """Serial rebuild of both lists of h (`Lists`) into the scratch lists s, copied back if nothing
+    overflowed (b `Bodies`, w `WallSet`, skin m). Returns (status, needed slots, needed wall
+    capacity); the old lists are untouched on overflow."""
+    pos, rad = b.pos, b.rad
     n = pos.shape[0]
-    h = 2.0 * _max_radius(rad) + skin
-    xmin, ymin, h, nx, ny, start, items = cell_grid(pos, h, n)
+    cell = 2.0 * _max_radius(rad) + skin
+    xmin, ymin, cell, nx, ny, start, items = cell_grid(pos, cell, n)
     need = build_rows(
-        0, n, pos, rad, skin, xmin, ymin, h, nx, ny, start, items, nbr, cnt, ft, nbr_s, cnt_s, ft_s
+        0, n, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
     )
-    return _finish(
-        pos,
-        rad,
-        skin,
-        need,
-        nbr,
-        cnt,
-        ft,
-        nbr_s,
-        cnt_s,
-        ft_s,
-        xb,
-        wc_p,
-        wc_w,
-        wc_ft,
-        wc_n,
-        wc_p_s,
-        wc_w_s,
-        wc_ft_s,
-        p0,
-        p1,
-        wdisp,
-    )
+    return _finish(b, h, s, w, skin, need)
 
 
 @njit(**JIT_PAR)
-def rebuild_par(
-    pos,
-    rad,
-    skin,
-    nbr,
-    cnt,
-    ft,
-    nbr_s,
-    cnt_s,
-    ft_s,
-    xb,
-    wc_p,
-    wc_w,
-    wc_ft,
-    wc_n,
-    wc_p_s,
-    wc_w_s,
-    wc_ft_s,
-    p0,
-    p1,
-    wdisp,
-    nchunk,
-):
+def rebuild_par(b, h, s, w, skin, nchunk):
     """As `rebuild`, rows built in parallel chunks (each chunk writes only its own rows)."""
+    pos, rad = b.pos, b.rad
+    nbr, cnt, ft, nbr_s, cnt_s, ft_s = h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
     n = pos.shape[0]
-    h = 2.0 * _max_radius(rad) + skin
-    xmin, ymin, h, nx, ny, start, items = cell_grid(pos, h, n)
+    cell = 2.0 * _max_radius(rad) + skin
+    xmin, ymin, cell, nx, ny, start, items = cell_grid(pos, cell, n)
     needs = np.zeros(nchunk, dtype=np.int64)
     for c in prange(nchunk):
         i0 = (n * c) // nchunk
         i1 = (n * (c + 1)) // nchunk
         needs[c] = build_rows(
-            i0, i1, pos, rad, skin, xmin, ymin, h, nx, ny, start, items, nbr, cnt, ft, nbr_s, cnt_s, ft_s
+            i0, i1, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, nbr, cnt, ft, nbr_s, cnt_s, ft_s
         )
     need = 0
     for c in range(nchunk):
         need = max(need, needs[c])
-    return _finish(
-        pos,
-        rad,
-        skin,
-        need,
-        nbr,
-        cnt,
-        ft,
-        nbr_s,
-        cnt_s,
-        ft_s,
-        xb,
-        wc_p,
-        wc_w,
-        wc_ft,
-        wc_n,
-        wc_p_s,
-        wc_w_s,
-        wc_ft_s,
-        p0,
-        p1,
-        wdisp,
-    )
+    return _finish(b, h, s, w, skin, need)
 
 
 @njit(**JIT)
-def _finish(
-    pos,
-    rad,
-    skin,
-    need,
-    nbr,
-    cnt,
-    ft,
-    nbr_s,
-    cnt_s,
-    ft_s,
-    xb,
-    wc_p,
-    wc_w,
-    wc_ft,
-    wc_n,
-    wc_p_s,
-    wc_w_s,
-    wc_ft_s,
-    p0,
-    p1,
-    wdisp,
-):
-    slots = nbr.shape[1]
+def _finish(b, h, s, w, skin, need):
+    """Wall candidates, then the scratch lists copied into h unless something overflowed."""
+    pos = b.pos
+    slots = h.nbr.shape[1]
     if need > slots:
         return 4, need, 0
-    nc = build_wall_candidates(pos, rad, skin, p0, p1, wc_p, wc_w, wc_ft, wc_n[0], wc_p_s, wc_w_s, wc_ft_s)
-    if nc > wc_p.shape[0]:
+    nc = build_wall_candidates(
+        pos, b.rad, skin, w.p0, w.p1, h.wc_p, h.wc_w, h.wc_ft, h.wc_n[0], s.wc_p, s.wc_w, s.wc_ft
+    )
+    if nc > h.wc_p.shape[0]:
         return 5, need, nc
-    n = pos.shape[0]
-    for i in range(n):
-        k = cnt_s[i]
+    nbr, cnt, ft, xb = h.nbr, h.cnt, h.ft, h.x_build
+    for i in range(pos.shape[0]):
+        k = s.cnt[i]
         cnt[i] = k
-        for s in range(k):
-            nbr[i, s] = nbr_s[i, s]
-            ft[i, s] = ft_s[i, s]
+        for q in range(k):
+            nbr[i, q] = s.nbr[i, q]
+            ft[i, q] = s.ft[i, q]
         xb[i, 0] = pos[i, 0]
         xb[i, 1] = pos[i, 1]
     for c in range(nc):
-        wc_p[c] = wc_p_s[c]
-        wc_w[c] = wc_w_s[c]
-        wc_ft[c] = wc_ft_s[c]
-    wc_n[0] = nc
-    for k in range(wdisp.shape[0]):
-        wdisp[k] = 0.0
+        h.wc_p[c] = s.wc_p[c]
+        h.wc_w[c] = s.wc_w[c]
+        h.wc_ft[c] = s.wc_ft[c]
+    h.wc_n[0] = nc
+    for k in range(h.wall_disp.shape[0]):
+        h.wall_disp[k] = 0.0
     return 0, need, nc
 
 

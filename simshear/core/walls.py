@@ -23,7 +23,7 @@ import math
 from numba import njit
 
 from simshear.core.contacts import dashpot_weight, linear_contact
-from simshear.core.flags import JIT, JIT_INLINE
+from simshear.core.flags import JIT
 
 
 @njit(**JIT)
@@ -40,28 +40,28 @@ def nearest_point(px, py, ax, ay, bx, by):
 
 
 @njit(**JIT)
-def wall_law(
-    i, ov, vn, vt, nx, ny, ai, mass, invm, invI, force, moment, ft_old, kn, ks, mu, cbn, cbt, dashpot, dt
-):
+def wall_law(i, ov, vn, vt, nx, ny, ai, b, ft_old, law, dashpot, dt):
     """Contact law of particle i on a wall (infinite mass, no acceleration): the dashpots use the
-    particle velocity at t estimated from the last step's force (see contacts.py)."""
+    particle velocity at t estimated from the last step's force (see contacts.py). b: `Bodies`,
+    law: `Law`. Returns what `linear_contact` returns."""
     cn = 0.0
     ct = 0.0
     vnd = vn
     vtd = vt
+    invm = b.invm
     if dashpot and invm[i] > 0.0:
         h = 0.5 * dt
-        ax = h * force[i, 0] * invm[i]
-        ay = h * force[i, 1] * invm[i]
+        ax = h * b.force[i, 0] * invm[i]
+        ay = h * b.force[i, 1] * invm[i]
         vnd = vn - (ax * nx + ay * ny)
-        vtd = vt - (ay * nx - ax * ny) - h * moment[i] * invI[i] * ai
-        sm = dashpot_weight(ov, vnd, dt) * math.sqrt(mass[i])
-        cn = cbn * sm
-        ct = cbt * sm
-    return linear_contact(ov, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt)
+        vtd = vt - (ay * nx - ax * ny) - h * b.moment[i] * b.invI[i] * ai
+        sm = dashpot_weight(ov, vnd, dt) * math.sqrt(b.mass[i])
+        cn = law.cbn * sm
+        ct = law.cbt * sm
+    return linear_contact(ov, vn, vt, vnd, vtd, ft_old, law.kn, law.ks, law.mu, cn, ct, dt)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def zero_wall_records(wforce, wmoment, wncont):
     """Reset the per-wall force (W, 2), moment (W,) and contact count (W,) records."""
     for k in range(wforce.shape[0]):
@@ -72,118 +72,23 @@ def zero_wall_records(wforce, wmoment, wncont):
 
 
 @njit(**JIT)
-def wall_forces(
-    pos,
-    vel,
-    omg,
-    rad,
-    mass,
-    invm,
-    invI,
-    force,
-    moment,
-    acc,
-    wc_p,
-    wc_w,
-    wc_ft,
-    nwc,
-    p0,
-    p1,
-    wvel,
-    womg,
-    pivot,
-    wforce,
-    wmoment,
-    wncont,
-    kn,
-    ks,
-    mu,
-    cbn,
-    cbt,
-    dt,
-    ovfrac,
-    update,
-):
-    """Particle-wall contacts over the candidate list: adds forces to acc (N, 3) [fx, fy, mz] of the
-    particles, records wforce/wmoment/wncont. With update=False the springs are not written (used to
-    evaluate contacts without advancing). Returns (d_friction J, d_dashpot J, status)."""
-    zero_wall_records(wforce, wmoment, wncont)
-    return wall_forces_range(
-        0,
-        nwc,
-        pos,
-        vel,
-        omg,
-        rad,
-        mass,
-        invm,
-        invI,
-        force,
-        moment,
-        acc,
-        wc_p,
-        wc_w,
-        wc_ft,
-        p0,
-        p1,
-        wvel,
-        womg,
-        pivot,
-        wforce,
-        wmoment,
-        wncont,
-        kn,
-        ks,
-        mu,
-        cbn,
-        cbt,
-        dt,
-        ovfrac,
-        update,
-    )
+def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m, e_el):
+    """THE particle-wall sweep: candidates c0..c1-1 of the list h (`Lists`) against the walls w
+    (`WallSet`), particles b (`Bodies`), contact law `law`.
 
-
-@njit(**JIT)
-def wall_forces_range(
-    c0,
-    c1,
-    pos,
-    vel,
-    omg,
-    rad,
-    mass,
-    invm,
-    invI,
-    force,
-    moment,
-    acc,
-    wc_p,
-    wc_w,
-    wc_ft,
-    p0,
-    p1,
-    wvel,
-    womg,
-    pivot,
-    wforce,
-    wmoment,
-    wncont,
-    kn,
-    ks,
-    mu,
-    cbn,
-    cbt,
-    dt,
-    ovfrac,
-    update,
-):
-    """Candidates c0..c1-1 of `wall_forces`, ADDING to wforce/wmoment/wncont (not zeroed here): the
-    parallel step runs it per chunk of particles (candidates are sorted by particle) into per-chunk
-    wall records. Returns (d_friction J, d_dashpot J, status)."""
+    Step (`rec` empty): forces into b.acc, springs into h.wc_ft, ADDING to the wall records wforce
+    (W, 2) N, wmoment (W,) N m, wncont (W,) (not zeroed here: the parallel step gives each chunk of
+    particles its own records; candidates are sorted by particle). Evaluation (`rec` a non-empty `Records`): nothing in
+    the state is written; each contact goes to row m, m + 1, ... of `rec` (`Records`) and its elastic
+    energy is added to e_el. Returns (d_friction J, d_dashpot J, status, m, e_el)."""
+    record = rec.i.shape[0] > 0
     dfric = 0.0
     ddash = 0.0
     status = 0
-    dashpot = cbn > 0.0 or cbt > 0.0
+    dashpot = law.cbn > 0.0 or law.cbt > 0.0
+    pos, vel, omg, rad, acc = b.pos, b.vel, b.omg, b.rad, b.acc
+    wc_p, wc_w, wc_ft = h.wc_p, h.wc_w, h.wc_ft
+    p0, p1, wvel, womg, pivot = w.p0, w.p1, w.vel, w.omega, w.pivot
     for c in range(c0, c1):
         i = wc_p[c]
         k = wc_w[c]
@@ -195,7 +100,7 @@ def wall_forces_range(
         dy = qy - yi
         d2 = dx * dx + dy * dy
         if d2 >= ri * ri or d2 == 0.0:
-            if update:
+            if not record:
                 wc_ft[c] = 0.0
             continue
         d = math.sqrt(d2)
@@ -215,30 +120,22 @@ def wall_forces_range(
         dvy = wvel[k, 1] + wz * rx - (vel[i, 1] + omg[i] * ai * nx)
         vn = dvx * nx + dvy * ny
         vt = -dvx * ny + dvy * nx
-        fn, ft, fts, sl, df, dd = wall_law(
-            i,
-            ov,
-            vn,
-            vt,
-            nx,
-            ny,
-            ai,
-            mass,
-            invm,
-            invI,
-            force,
-            moment,
-            wc_ft[c],
-            kn,
-            ks,
-            mu,
-            cbn,
-            cbt,
-            dashpot,
-            dt,
-        )
-        if update:
-            wc_ft[c] = fts
+        fn, ft, fts, sl, df, dd = wall_law(i, ov, vn, vt, nx, ny, ai, b, wc_ft[c], law, dashpot, dt)
+        if record:
+            rec.i[m] = i
+            rec.j[m] = -(k + 1)
+            rec.point[m, 0] = cx
+            rec.point[m, 1] = cy
+            rec.normal[m, 0] = nx
+            rec.normal[m, 1] = ny
+            rec.fn[m] = fn
+            rec.ft[m] = ft
+            rec.sliding[m] = sl
+            rec.overlap[m] = ov
+            e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
+            m += 1
+            continue
+        wc_ft[c] = fts
         dfric += df
         ddash += dd
         fx = fn * nx - ft * ny
@@ -250,31 +147,17 @@ def wall_forces_range(
         wforce[k, 1] += fy
         wmoment[k] += rx * fy - ry * fx
         wncont[k] += 1
-    return dfric, ddash, status
+    return dfric, ddash, status, m, e_el
 
 
 @njit(**JIT)
-def move_walls(
-    p0,
-    p1,
-    wvel,
-    womg,
-    pivot,
-    sdir,
-    starget,
-    sgain,
-    svmax,
-    frate,
-    fyref,
-    wforce,
-    wmoment,
-    wncont,
-    wdisp,
-    kn_pw,
-    dt,
-):
-    """Servo/follow velocity update, then translation and rotation of every wall by one step.
-    Returns the boundary work of this step (J per m)."""
+def move_walls(w, wdisp, kn_pw, dt):
+    """Servo/follow velocity update, then translation and rotation of every wall of w (`WallSet`) by
+    one step; wdisp (W,) m grows by each wall's displacement bound. Returns the boundary work of this
+    step (J per m)."""
+    p0, p1, wvel, womg, pivot = w.p0, w.p1, w.vel, w.omega, w.pivot
+    sdir, starget, sgain, svmax = w.servo_dir, w.servo_target, w.servo_gain, w.servo_vmax
+    frate, fyref, wforce, wmoment, wncont = w.follow_rate, w.follow_yref, w.force, w.moment, w.ncontacts
     work = 0.0
     for k in range(p0.shape[0]):
         vx0 = wvel[k, 0]

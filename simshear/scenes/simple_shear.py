@@ -55,7 +55,6 @@ from simshear.analysis.boundary import boundary_average_stress
 from simshear.analysis.fabric import fabric_vectors, tangent
 from simshear.config import SimpleShearConfig, densest_void_ratio, dump, loads
 from simshear.core import ENERGY_GROWTH, OVERLAP, NumericalError
-from simshear.core.loop import I_REBUILD
 from simshear.engine import Engine, warmup
 from simshear.errors import ConfigError, Interrupted, RunFileError
 from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, read_checkpoint, read_run
@@ -152,24 +151,17 @@ class SceneState:
 
 def move_wall(eng: Engine, k: int, shift) -> None:
     """Translate wall k (with its pivot) by shift (2,) [m]; neighbour lists are rebuilt before the next step."""
-    d = np.asarray(shift, dtype=np.float64)
-    w = eng.walls
-    w.p0[k] += d
-    w.p1[k] += d
-    w.pivot[k] += d
-    eng.ist[I_REBUILD] = 1
+    eng.translate_wall(k, shift)
 
 
 def set_radii(eng: Engine, radius: np.ndarray) -> None:
     """Change the radii (masses stay) and have the neighbour lists rebuilt before the next step."""
-    eng.particles.radius[:] = radius
-    eng.ist[I_REBUILD] = 1
+    eng.set_radii(radius)
 
 
 def reset_energy(eng: Engine) -> None:
     """Start the energy budget afresh from the current state (at the start of a stage)."""
-    eng.energy_acc[:] = 0.0
-    eng.energy_ref[:] = (eng.kinetic_energy(), eng.elastic_energy())
+    eng.reset_energy()
 
 
 def contact_dict(eng: Engine) -> dict[str, np.ndarray]:
@@ -540,7 +532,7 @@ class SimpleShear:
         st.shear_start_step = eng.step
         eng.mu_pp = sh.friction
         reset_energy(eng)  # the budget is reported over the shear stage
-        st.elastic0 = float(eng.energy_ref[1])
+        st.elastic0 = eng.reference_energy["elastic"]
         w = eng.walls
         w.omega[LEFT] = w.omega[RIGHT] = -sh.side_wall_rate
         w.set_servo(

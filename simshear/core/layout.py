@@ -1,0 +1,123 @@
+"""What the kernels take: the state and parameters of a step, bundled and named.
+
+Arrays travel in named tuples (numba passes them as structs; a field is read once at the top of a
+kernel): `Bodies` (the particles), `Lists` (neighbour lists and contact history; the same type for the
+scratch lists a rebuild fills), `WallSet` (the walls and their records) and `Records` (a contact list
+being filled by the contact evaluation). Scalars travel in one-element structured arrays with named
+fields: `PARAMS` (contact laws, damping, gravity, timestep, skin, limits), `COUNTERS` (step, rebuild
+flag, status, clock) and `ENERGY` (the energy budget's accumulators). Structured arrays rather than
+named tuples of floats because numba's parallel regions accept arrays but not tuples of scalars as
+captured variables; a field is read as `prm[0].dt` and written as `ctr[0].step += 1`.
+
+The Python layer (`simshear.engine`) builds these by name (`params(...)`, `Bodies(...)`), so no
+position of a value in an array is known outside this module.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from simshear.core.flags import JIT
+
+#: particles, internal order: pos (N, 2) m, vel (N, 2) m/s at t - dt/2, rot (N,) rad, omg (N,) rad/s,
+#: rad (N,) m, mass (N,) kg, invm (N,) 1/kg and invI (N,) 1/(kg m^2) (0 for fixed particles),
+#: force (N, 2) N and moment (N,) N m of the last step (dashpot velocity estimate), acc (N, 3) the
+#: force accumulator [fx, fy, mz], zero between steps
+Bodies = namedtuple("Bodies", "pos vel rot omg rad mass invm invI force moment acc")
+
+#: neighbour lists and history (see `simshear.state.ContactHistory` for shapes and units)
+Lists = namedtuple("Lists", "nbr cnt ft x_build wc_p wc_w wc_ft wc_n wall_disp")
+
+#: walls (see `simshear.state.Walls`): p0, p1 (W, 2) m, vel (W, 2) m/s, omega (W,) rad/s, pivot (W, 2) m,
+#: servo_dir (W, 2), servo_target (W,) N, servo_gain (W,), servo_vmax (W,) m/s, follow_rate (W,) 1/s,
+#: follow_yref (W,) m; records of the last step: force (W, 2) N, moment (W,) N m, ncontacts (W,)
+WallSet = namedtuple(
+    "WallSet",
+    "p0 p1 vel omega pivot servo_dir servo_target servo_gain servo_vmax follow_rate follow_yref "
+    "force moment ncontacts",
+)
+
+#: a contact list being filled (capacity C): i, j (C,) int64 (j = -(k + 1) for wall k), point (C, 2) m,
+#: normal (C, 2), fn, ft (C,) N, sliding (C,) bool, overlap (C,) m; see `simshear.state.ContactList`
+Records = namedtuple("Records", "i j point normal fn ft sliding overlap")
+
+#: a contact law's parameters: kn, ks N/m, mu -, cbn, cbt = 2 beta sqrt(k) (times sqrt(m_eff): N s/m)
+Law = namedtuple("Law", "kn ks mu cbn cbt")
+
+PARAMS = np.dtype(
+    [
+        ("kn_pp", "f8"),
+        ("ks_pp", "f8"),
+        ("mu_pp", "f8"),
+        ("cbn_pp", "f8"),
+        ("cbt_pp", "f8"),
+        ("kn_pw", "f8"),
+        ("ks_pw", "f8"),
+        ("mu_pw", "f8"),
+        ("cbn_pw", "f8"),
+        ("cbt_pw", "f8"),
+        ("alpha", "f8"),  # local damping, -
+        ("gx", "f8"),  # gravity, m/s^2
+        ("gy", "f8"),
+        ("dt", "f8"),  # s
+        ("skin", "f8"),  # m
+        ("overlap_limit", "f8"),  # fraction of the smaller radius
+        ("xmin", "f8"),  # bounding box, m (infinite: none)
+        ("ymin", "f8"),
+        ("xmax", "f8"),
+        ("ymax", "f8"),
+    ]
+)
+
+#: the step loop's counters; the field order is also the layout of a checkpoint's "ist" (6,) int64
+COUNTER_FIELDS = ("step", "rebuild", "n_rebuild", "status", "need_slots", "need_wall_capacity")
+COUNTERS = np.dtype([(f, "i8") for f in COUNTER_FIELDS] + [("time", "f8")])
+
+#: the energy budget's accumulators, J per m; the order is the layout of a checkpoint's "energy_acc"
+ENERGY_FIELDS = ("boundary_work", "gravity_work", "friction", "damping", "dashpot")
+ENERGY = np.dtype([(f, "f8") for f in ENERGY_FIELDS])
+
+
+def params(**values: float) -> np.ndarray:
+    """A (1,) PARAMS array from every field by name (a missing or unknown name is a KeyError)."""
+    names = set(PARAMS.names)
+    if set(values) != names:
+        raise KeyError(
+            f"params: missing {sorted(names - set(values))}, unknown {sorted(set(values) - names)}"
+        )
+    out = np.zeros(1, dtype=PARAMS)
+    for k, v in values.items():
+        out[k] = v
+    return out
+
+
+def records(capacity: int) -> Records:
+    """Empty contact records of `capacity` rows."""
+    c = int(capacity)
+    return Records(
+        np.empty(c, np.int64),
+        np.empty(c, np.int64),
+        np.empty((c, 2)),
+        np.empty((c, 2)),
+        np.empty(c),
+        np.empty(c),
+        np.empty(c, np.bool_),
+        np.empty(c),
+    )
+
+
+@njit(**JIT)
+def law_pp(prm):
+    """The particle-particle law's parameters from a PARAMS array."""
+    p = prm[0]
+    return Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp)
+
+
+@njit(**JIT)
+def law_pw(prm):
+    """The particle-wall law's parameters from a PARAMS array."""
+    p = prm[0]
+    return Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw)

@@ -1,0 +1,158 @@
+"""THE particle-particle sweep: one pass over rows i0..i1-1 of the half Verlet list, applying the contact
+law (`contacts.pair_contact`) to every listed pair in contact. Every caller uses it: the serial step (one
+chunk, all rows), the parallel step (one call per chunk) and the contact evaluation (record mode).
+
+Step mode (empty `Records`). With a half list the force on particle i is complete once row i is done:
+its other contributions come from rows k < i (already added to acc[i]), and no later row reads the
+position or velocity of i. So a row is advanced (`integrate.advance_row`) as soon as it is done, while
+it is in cache, except the rows i < d1 that an earlier chunk of a parallel step still reaches: those
+keep their force in acc for the update after the ghost reduction. Forces on partners j >= i1 (outside
+the chunk) go to the chunk's ghost window ghost[c, j - i1]. Rows start from acc[i], which holds the
+wall forces and the forces of earlier rows of the chunk, so a one-chunk sweep adds the forces in the
+same order as a plain serial loop.
+
+Record mode (non-empty `Records`: the contact evaluation): nothing in the state is written; each contact goes
+to the next row of the `Records`, with its elastic energy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from simshear.core.contacts import pair_contact
+from simshear.core.flags import JIT
+from simshear.core.integrate import advance_row
+
+
+@njit(**JIT)
+def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d, e_el):
+    """Rows i0..i1-1 of the lists h (`Lists`) over the particles b (`Bodies`) with the law `law`
+    (`Law`) and the PARAMS prm; ghost (chunks, window, 3) the parallel step's ghost forces, c the chunk.
+    Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), J per m, and
+    e_el (elastic energy, record mode) are continued from the values given.
+    Returns (e_f, e_v, e_g, e_d, status, max squared displacement since the build m^2 (inf on a
+    non-finite position), m contacts recorded, e_el)."""
+    record = rec.i.shape[0] > 0
+    p = prm[0]
+    dt = p.dt
+    ovfrac = p.overlap_limit
+    alpha = p.alpha
+    gx = p.gx
+    gy = p.gy
+    gravity = gx != 0.0 or gy != 0.0
+    dashpot = law.cbn > 0.0 or law.cbt > 0.0
+    pos, vel, omg, rad = b.pos, b.vel, b.omg, b.rad
+    invm, invI, force, moment, acc = b.invm, b.invI, b.force, b.moment, b.acc
+    nbr, cnt, ft, xb = h.nbr, h.cnt, h.ft, h.x_build
+    dmax2 = 0.0
+    status = 0
+    # unsigned row and neighbour indices: numba then emits no negative-index wraparound on each array
+    # access (with signed ones it must, as i0 and the stored j are not known to be >= 0): ~10% here
+    u0 = np.uint64(i0)
+    u1 = np.uint64(i1)
+    ud1 = np.uint64(d1)
+    for i in range(u0, u1):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        ri = rad[i]
+        # loaded once: the stores into acc[j] below could alias them as far as LLVM knows
+        vxi = vel[i, 0]
+        vyi = vel[i, 1]
+        wi = omg[i]
+        fx = acc[i, 0]
+        fy = acc[i, 1]
+        mz = acc[i, 2]
+        for s in range(cnt[i]):
+            j = np.uint64(nbr[i, s])
+            dx = pos[j, 0] - xi
+            dy = pos[j, 1] - yi
+            rj = rad[j]
+            rs = ri + rj
+            d2 = dx * dx + dy * dy
+            if d2 >= rs * rs:
+                if not record:
+                    ft[i, s] = 0.0
+                continue
+            adx = ady = awi = awj = sinv = 0.0
+            if dashpot:
+                hh = 0.5 * dt
+                adx = hh * (force[j, 0] * invm[j] - force[i, 0] * invm[i])
+                ady = hh * (force[j, 1] * invm[j] - force[i, 1] * invm[i])
+                awi = hh * moment[i] * invI[i]
+                awj = hh * moment[j] * invI[j]
+                sinv = invm[i] + invm[j]
+            fxj, fyj, fn, ftc, ai, aj, fts, ov, df, dd, sl, nx, ny = pair_contact(
+                dx, dy, d2, rs, ri, rj, vel[j, 0] - vxi, vel[j, 1] - vyi, wi, omg[j], ft[i, s], law,
+                dashpot, dt, adx, ady, awi, awj, sinv,
+            )  # fmt: skip
+            if record:
+                rec.i[m] = i
+                rec.j[m] = j
+                rec.point[m, 0] = xi + ai * nx
+                rec.point[m, 1] = yi + ai * ny
+                rec.normal[m, 0] = nx
+                rec.normal[m, 1] = ny
+                rec.fn[m] = fn
+                rec.ft[m] = ftc
+                rec.sliding[m] = sl
+                rec.overlap[m] = ov
+                e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
+                m += 1
+                continue
+            ft[i, s] = fts
+            e_f += df
+            e_v += dd
+            if ov > ovfrac * min(ri, rj):
+                status = 2
+            if j < u1:
+                acc[j, 0] += fxj
+                acc[j, 1] += fyj
+                acc[j, 2] -= aj * ftc
+            else:
+                g = j - u1
+                ghost[c, g, 0] += fxj
+                ghost[c, g, 1] += fyj
+                ghost[c, g, 2] -= aj * ftc
+            fx -= fxj
+            fy -= fyj
+            mz -= ai * ftc
+        if record:
+            continue
+        if i < ud1:  # an earlier chunk still adds to this row: updated after the ghost reduction
+            acc[i, 0] = fx
+            acc[i, 1] = fy
+            acc[i, 2] = mz
+            continue
+        wg, wd, d2i = advance_row(i, fx, fy, mz, vxi, vyi, wi, b, xb, alpha, gx, gy, gravity, dt)
+        e_g += wg
+        e_d += wd
+        if d2i > dmax2:
+            dmax2 = d2i
+        elif not (d2i < 1e300):
+            dmax2 = np.inf
+    return e_f, e_v, e_g, e_d, status, dmax2, m, e_el
+
+
+@njit(**JIT)
+def advance_rows(i0, i1, b, h, prm):
+    """Advance rows i0..i1-1 from the complete forces in b.acc (the parallel step's deferred rows).
+    Returns (max squared displacement since the build m^2, gravity work J, damping J)."""
+    p = prm[0]
+    gravity = p.gx != 0.0 or p.gy != 0.0
+    acc, vel, omg, xb = b.acc, b.vel, b.omg, h.x_build
+    dmax2 = 0.0
+    e_g = 0.0
+    e_d = 0.0
+    for i in range(np.uint64(i0), np.uint64(i1)):  # unsigned: see pair_sweep
+        wg, wd, d2i = advance_row(
+            i, acc[i, 0], acc[i, 1], acc[i, 2], vel[i, 0], vel[i, 1], omg[i], b, xb, p.alpha, p.gx, p.gy,
+            gravity, p.dt,
+        )  # fmt: skip
+        e_g += wg
+        e_d += wd
+        if d2i > dmax2:
+            dmax2 = d2i
+        elif not (d2i < 1e300):
+            dmax2 = np.inf
+    return dmax2, e_g, e_d
