@@ -36,8 +36,8 @@ from simshear.core.layout import (
     params,
     records,
 )
-from simshear.core.loop import evaluate_contacts, run_parallel, run_serial
-from simshear.core.neighbors import rebuild, spatial_order
+from simshear.core.loop import run_parallel, run_serial
+from simshear.core.neighbors import spatial_order
 from simshear.state import ContactHistory, ContactList, Particles, Walls
 
 #: default timestep as a fraction of `critical_timestep`: 0.2 keeps a dashpot impact within 0.5% of the
@@ -273,23 +273,36 @@ class Engine:
             self.particles.n, self.walls.n, self.history.slots, self.history.wc_p.shape[0]
         )
 
+    def _kernel_args(self, rec):
+        return (
+            self._bodies(),
+            self._lists(self.history),
+            self._lists(self._scratch),
+            self._wallset(),
+            self._prm(),
+            self._energy,
+            self._ctr,
+            rec,
+        )
+
+    def _serial(self, nsteps: int, rec):
+        """One call of the serial kernel, growing the lists and calling again on overflow. Returns what
+        `run_serial` returns: (steps done, mw, m, elastic energy)."""
+        while True:
+            out = run_serial(nsteps, *self._kernel_args(rec))
+            c = self._ctr[0]
+            st = int(c["status"])
+            if st == SLOT_OVERFLOW:
+                self._grow(slots=int(c["need_slots"]) + 4)
+            elif st == WALL_OVERFLOW:
+                self._grow(wall_capacity=2 * int(c["need_wall_capacity"]))
+            else:
+                return out
+
     def _rebuild_now(self):
         """Rebuild the lists now if flagged (the same rebuild the next step would do)."""
-        while self._ctr[0]["rebuild"]:
-            st, ns, nc = rebuild(
-                self._bodies(),
-                self._lists(self.history),
-                self._lists(self._scratch),
-                self._wallset(),
-                self.skin,
-            )
-            if st == SLOT_OVERFLOW:
-                self._grow(slots=int(ns) + 4)
-            elif st == WALL_OVERFLOW:
-                self._grow(wall_capacity=2 * int(nc))
-            else:
-                self._ctr["rebuild"] = 0
-                self._ctr["n_rebuild"] += 1
+        if self._ctr[0]["rebuild"]:
+            self._serial(0, self._no_records)
 
     def _check_arrays(self):
         p = self.particles
@@ -383,21 +396,12 @@ class Engine:
         self._check_arrays()
         left = nsteps
         while left > 0:
-            args = (
-                self._bodies(),
-                self._lists(self.history),
-                self._lists(self._scratch),
-                self._wallset(),
-                self._prm(),
-                self._energy,
-                self._ctr,
-                self._no_records,
-            )
+            args = self._kernel_args(self._no_records)
             if self.threads > 1:
                 numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
                 done = run_parallel(left, *args, self.threads)
             else:
-                done = run_serial(left, *args)
+                done = run_serial(left, *args)[0]
             left -= done
             c = self._ctr[0]
             st = int(c["status"])
@@ -429,11 +433,11 @@ class Engine:
         return out
 
     def _evaluate(self):
-        self._rebuild_now()
         h = self.history
-        rec = records(self.particles.n * h.slots + int(h.wc_n[0]))
-        m, e_el = evaluate_contacts(self._bodies(), self._lists(h), self._wallset(), self._prm(), rec)
-        return ContactList(*(a[:m].copy() for a in rec)), e_el
+        rec = records(self.particles.n * h.slots + int(h.wc_n[0]) + 1)  # + 1: never empty
+        _, mw, m, e_el = self._serial(0, rec)  # a pending rebuild first, as the next step would
+        order = np.r_[mw:m, 0:mw]  # particle-particle contacts first, then particle-wall
+        return ContactList(*(a[order] for a in rec)), e_el
 
     def coordination_number(self, exclude_rattlers: bool = False) -> float:
         """Mean number of particle-particle contacts per particle (2 M_pp / N)."""

@@ -100,7 +100,13 @@ def test_stiffness_10000x_completes_or_stops_naming_the_cause(tmp_path):
         assert not msg.startswith("status "), msg
         assert "numerics.timestep_factor" in msg or "kn" in msg
         return
-    got = assert_sane(cfg, run)
+    # The top wall's stress in the shear is realisation-dependent at this stiffness: a 60-disk specimen
+    # 10,000x stiffer than the paper's loses part of its top contacts for a record or two (overlaps of
+    # 1e-6 of the radius; the servo speed limit caps the recovery). Measured, largest departure of the 6
+    # records from 130 kPa: seed 3 2.2% and seed 4 40% (core before the one-sweep rewrite, 6e282b1),
+    # 9.5% and 17% after it (round-off changes the specimen). So the bound here is 50%, which still
+    # catches a servo that lost the specimen; the 100x case above keeps the 3% bound.
+    got = assert_sane(cfg, run, servo_tol=0.5)
     assert got["max_overlap_ratio"] < 1e-5, got
 
 

@@ -30,10 +30,10 @@ import math
 
 from numba import njit
 
-from simshear.core.flags import JIT
+from simshear.core.flags import JIT, JIT_INLINE
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def linear_contact(overlap, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt):
     """One contact, one step.
 
@@ -54,7 +54,7 @@ def linear_contact(overlap, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt):
     return fn, ftr - ct * vtd, ftr, False, 0.0, (cn * vnd * vnd + ct * vtd * vtd) * dt
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def dashpot_weight(overlap, vnd, dt):
     """Fraction of the impulse window [t - dt/2, t + dt/2] of the current step during which the contact
     exists, for the dashpot force that jumps at onset and separation. overlap/|vn| is the time since
@@ -73,7 +73,7 @@ def damping_coefficients(beta_n, beta_t, kn, ks):
     return 2.0 * beta_n * math.sqrt(kn), 2.0 * beta_t * math.sqrt(ks)
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def pair_contact(
     dx, dy, d2, rs, ri, rj, dvx, dvy, wi, wj, ft_old, law, dashpot, dt, adx, ady, awi, awj, sinv
 ):

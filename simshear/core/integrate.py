@@ -19,10 +19,10 @@ import math
 import numpy as np
 from numba import njit
 
-from simshear.core.flags import JIT
+from simshear.core.flags import JIT_INLINE
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def integrate_one(fx, fy, mz, vx, vy, w, m, im, iI, alpha, gx, gy, gravity, dt):
     """One particle, one step, scalars only (no arrays, so nothing is reference-counted per particle).
     fx, fy N, mz N m: contact force and moment; vx, vy m/s, w rad/s at t - dt/2; m kg, im = 1/m,
@@ -50,7 +50,7 @@ def integrate_one(fx, fy, mz, vx, vy, w, m, im, iI, alpha, gx, gy, gravity, dt):
     return fx, fy, vxn, vyn, wn, wg, dd
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def advance_row(i, fx, fy, mz, vx, vy, w, b, x_build, alpha, gx, gy, gravity, dt):
     """Update particle i of b (`Bodies`) by one step from its complete contact force fx, fy N and moment
     mz N m (v, omega at t - dt/2 given as vx, vy, w): stores force (with gravity) and moment for the

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit, prange
 
 from simshear.core import GHOST_GROW, OUT_OF_BOUNDS
-from simshear.core.flags import JIT, JIT_PAR
+from simshear.core.flags import JIT, JIT_INLINE, JIT_PAR
 from simshear.core.layout import law_pp, law_pw
 from simshear.core.neighbors import rebuild, rebuild_par
 from simshear.core.pairs import advance_rows, pair_sweep
@@ -46,7 +46,7 @@ _T_FRICTION, _T_DASHPOT, _T_GRAVITY, _T_DAMPING, _T_DISP2 = 0, 1, 2, 3, 4
 _NTALLY = 5
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _bbox_ok(pos, prm):
     p = prm[0]
     for i in range(pos.shape[0]):
@@ -57,7 +57,7 @@ def _bbox_ok(pos, prm):
     return True
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _wall_max(wdisp):
     m = 0.0
     for k in range(wdisp.shape[0]):
@@ -65,7 +65,7 @@ def _wall_max(wdisp):
     return m
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _rebuilt(result, b, prm, ctr):
     """Book a rebuild's (status, slots, wall capacity): 0 if the lists are valid and every particle is
     inside the bounding box, else the status to stop with (the Engine grows the lists on overflow)."""
@@ -117,13 +117,14 @@ def _wall_chunks(wc_p, nwc, bounds, cb):
     cb[nch] = nwc
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _chunk_step(
     c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
 ):
     """Chunk c of a step: the wall contacts of its particles into its wall records wrec_*[c], then its
     rows of the pair sweep; its energy terms, largest squared displacement and status into tally[c],
-    flags[c]."""
+    flags[c]. With a non-empty `rec` (the contact evaluation) nothing in the state changes: the wall
+    contacts go to rec rows 0..mw-1, the pair contacts to mw..m-1. Returns (mw, m, elastic energy J)."""
     p = prm[0]
     e_f = 0.0
     e_v = 0.0
@@ -143,14 +144,16 @@ def _chunk_step(
         wn = wrec_n[c]
         zero_wall_records(wf, wm, wn)
         law = law_pw(prm)
-        df, dd, st, _, _ = wall_sweep(
+        df, dd, st, mw, e_el = wall_sweep(
             cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0
         )
         e_f += df
         e_v += dd
+    else:
+        mw, e_el = zero, 0.0
     i0, i1, law = bounds[c], bounds[c + 1], law_pp(prm)
-    e_f, e_v, e_g, e_d, st2, d2, _, _ = pair_sweep(
-        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, zero, e_f, e_v, e_g, e_d, 0.0
+    e_f, e_v, e_g, e_d, st2, d2, m, e_el = pair_sweep(
+        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_el
     )
     tally[c, _T_FRICTION] = e_f
     tally[c, _T_DASHPOT] = e_v
@@ -158,13 +161,13 @@ def _chunk_step(
     tally[c, _T_DAMPING] = e_d
     tally[c, _T_DISP2] = d2
     flags[c] = st2 if st2 != 0 else st
+    return mw, m, e_el
 
 
-@njit(**JIT)
-def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr):
-    """After the chunks of a step: reduce the wall records, ghost forces and tallies, advance the deferred
-    rows, move the walls, advance the clock and flag a rebuild. Returns the step's status."""
-    p = prm[0]
+@njit(**JIT_INLINE)
+def _reduce_chunks(bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, flags):
+    """After the chunks of a step: add up the wall records, ghost forces and tallies. Returns (status,
+    max squared displacement m^2, friction, dashpot, gravity work, damping J per m)."""
     nchunk = bounds.shape[0] - 1
     nw = w.p0.shape[0]
     acc = b.acc
@@ -195,18 +198,20 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
         dmax2 = max(dmax2, tally[c, _T_DISP2])
         if flags[c] != 0:
             status = flags[c]
-    for c in range(nchunk):
-        if dfirst[c] > bounds[c]:
-            d2, g, d = advance_rows(bounds[c], dfirst[c], b, h, prm)
-            dmax2 = max(dmax2, d2)
-            e_g += g
-            e_d += d
+    return status, dmax2, e_f, e_v, e_g, e_d
+
+
+@njit(**JIT_INLINE)
+def _end_step(status, dmax2, e_f, e_v, e_g, e_d, h, w, prm, energy, ctr):
+    """Book the step's energy terms, move the walls, advance the clock and flag a rebuild if a particle
+    (or a particle and a wall) moved too far since the last build. Returns the step's status."""
+    p = prm[0]
     en = energy[0]
     en.friction = e_f
     en.dashpot = e_v
     en.gravity_work = e_g
     en.damping = e_d
-    if nw > 0:
+    if w.p0.shape[0] > 0:
         en.boundary_work += move_walls(w, h.wall_disp, p.kn_pw, p.dt)
     k = ctr[0]
     k.time += p.dt
@@ -221,9 +226,16 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
 
 @njit(**JIT)
 def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
-    """Serial step loop: `nsteps` steps of the one-chunk case (b `Bodies`, h lists, s scratch lists, w
-    `WallSet`, PARAMS, ENERGY, COUNTERS, rec empty `Records`). Returns the number of steps done; the
-    status is left in ctr[0].status."""
+    """Serial step loop, the one-chunk case (b `Bodies`, h lists, s scratch lists, w `WallSet`, PARAMS,
+    ENERGY, COUNTERS, rec `Records`). Three uses, one compiled kernel (compile only what a run uses):
+
+    - nsteps > 0, rec empty: `nsteps` steps;
+    - nsteps = 0, rec empty: only the pending list rebuild, if one is flagged;
+    - nsteps = 0, rec non-empty: the pending rebuild, then the contact evaluation (nothing else in the
+      state changes): wall contacts in rec rows 0..mw-1, pair contacts in mw..m-1.
+
+    Returns (steps done, mw, m, elastic energy J per m of the evaluated contacts); the status is left in
+    ctr[0].status."""
     n = b.pos.shape[0]
     nw = w.p0.shape[0]
     bounds = np.array([0, n], dtype=np.int64)
@@ -237,25 +249,32 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
     tally = np.zeros((1, _NTALLY))
     flags = np.zeros(1, dtype=np.int64)
     zero = np.int64(0)
+    record = rec.i.shape[0] > 0
     done = 0
     status = 0
-    for _ in range(nsteps):
+    mw, m, e_el = zero, zero, 0.0
+    for _ in range(max(nsteps, 1)):
         if ctr[0].rebuild != 0:
             status = _rebuilt(rebuild(b, h, s, w, prm[0].skin), b, prm, ctr)
             if status != 0:
                 break
             cb[1] = h.wc_n[0]
-        _chunk_step(
+        if nsteps == 0 and not record:
+            break
+        mw, m, e_el = _chunk_step(
             zero, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
         )
-        status = _close_step(
-            bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
+        if record:
+            break
+        st, d2, e_f, e_v, e_g, e_d = _reduce_chunks(
+            bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, flags
         )
+        status = _end_step(st, d2, e_f, e_v, e_g, e_d, h, w, prm, energy, ctr)
         done += 1
         if status != 0:
             break
     ctr[0].status = status
-    return done
+    return done, mw, m, e_el
 
 
 @njit(**JIT_PAR)
@@ -300,31 +319,18 @@ def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
             _chunk_step(
                 c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
             )
-        status = _close_step(
-            bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
+        st, d2, e_f, e_v, e_g, e_d = _reduce_chunks(
+            bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, flags
         )
+        for c in range(nchunk):  # the rows that received ghost forces, now complete
+            if dfirst[c] > bounds[c]:
+                dc2, g, d = advance_rows(bounds[c], dfirst[c], b, h, prm)
+                d2 = max(d2, dc2)
+                e_g += g
+                e_d += d
+        status = _end_step(st, d2, e_f, e_v, e_g, e_d, h, w, prm, energy, ctr)
         done += 1
         if status != 0:
             break
     ctr[0].status = status
     return done
-
-
-@njit(**JIT)
-def evaluate_contacts(b, h, w, prm, rec):
-    """Contacts at the current configuration, exactly as the next step will see them: the pair and wall
-    sweeps in record mode (nothing in the state is written). Fills rec (`Records`, capacity >= N*S + C)
-    and returns (M, elastic energy J per m): sum (kn overlap)^2 / (2 kn) + ft_spring^2 / (2 ks)."""
-    p = prm[0]
-    n = b.pos.shape[0]
-    ghost = np.zeros((1, 1, 3))
-    zero = np.int64(0)
-    law = law_pp(prm)
-    _, _, _, _, _, _, m, e_el = pair_sweep(
-        zero, n, n, b, h, law, prm, ghost, zero, rec, zero, 0.0, 0.0, 0.0, 0.0, 0.0
-    )
-    law = law_pw(prm)
-    _, _, _, m, e_el = wall_sweep(
-        zero, h.wc_n[0], b, h, w, law, p.dt, p.overlap_limit, w.force, w.moment, w.ncontacts, rec, m, e_el
-    )
-    return m, e_el

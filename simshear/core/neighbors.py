@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from simshear.core.flags import JIT, JIT_PAR
+from simshear.core.flags import JIT, JIT_INLINE, JIT_PAR
 from simshear.core.walls import nearest_point
 
 
@@ -156,7 +156,7 @@ def build_wall_candidates(pos, rad, skin, p0, p1, old_p, old_w, old_ft, n_old, n
     return c
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def _max_radius(rad):
     m = 0.0
     for i in range(rad.shape[0]):

@@ -23,10 +23,10 @@ import math
 from numba import njit
 
 from simshear.core.contacts import dashpot_weight, linear_contact
-from simshear.core.flags import JIT
+from simshear.core.flags import JIT, JIT_INLINE
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def nearest_point(px, py, ax, ay, bx, by):
     """Nearest point of segment [a, b] to p (m)."""
     ex = bx - ax
@@ -39,7 +39,7 @@ def nearest_point(px, py, ax, ay, bx, by):
     return ax + s * ex, ay + s * ey
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def wall_law(i, ov, vn, vt, nx, ny, ai, b, ft_old, law, dashpot, dt):
     """Contact law of particle i on a wall (infinite mass, no acceleration): the dashpots use the
     particle velocity at t estimated from the last step's force (see contacts.py). b: `Bodies`,
@@ -61,7 +61,7 @@ def wall_law(i, ov, vn, vt, nx, ny, ai, b, ft_old, law, dashpot, dt):
     return linear_contact(ov, vn, vt, vnd, vtd, ft_old, law.kn, law.ks, law.mu, cn, ct, dt)
 
 
-@njit(**JIT)
+@njit(**JIT_INLINE)
 def zero_wall_records(wforce, wmoment, wncont):
     """Reset the per-wall force (W, 2), moment (W,) and contact count (W,) records."""
     for k in range(wforce.shape[0]):
