@@ -1,4 +1,5 @@
-"""Measurements over a region of the specimen: stress, strain rate, void ratio, coordination, sliding.
+"""Measurements over a region of the specimen: stress, strain rate, void ratio, coordination, sliding,
+fabric, and the mean stress from the boundary forces; what every scene records, computed here once.
 
 The paper averages stress and strain rate over a measurement circle of radius 60 mm at the specimen's
 centre (Section 2.2), as PFC2D does. Two stress variants are provided, and every result says which:
@@ -21,8 +22,21 @@ Strain rate (:func:`circle_strain_rate`): the least-squares velocity gradient L_
 with a mean velocity to the particles whose centres lie in the circle; strain rate
 eps_dot = -(L + L^T)/2 (compression-positive), spin = (L_yx - L_xy)/2 [rad/s, counterclockwise positive].
 
+Contacts (:func:`contact_census`): the number of particle-particle and particle-wall contacts, the
+coordination number 2 M_pp / N and the fraction of sliding particle-particle contacts.
+
+Fabric (:func:`fabric_vectors`): the second-order Fourier description of the contact normals and forces
+(paper Eqs 3-8, Rothenburg and Bathurst) of the contacts in a region, by the binned estimator (Eqs 6-8)
+and the tensor (moment) estimator, as a run records them at every record; the full treatment (histograms,
+residuals, standard errors, rose diagrams) is :func:`simshear.analysis.fabric.analyse_fabric`, whose
+module docstring derives both.
+
+Boundary stress (:func:`boundary_average_stress`): the mean stress of a body in equilibrium from the
+first moment of the forces on its boundary, (1/A) sum_c F_c (x) x_c (the walls' contact forces).
+
 Contact arrays follow the project convention: i, j (M,) with j = -(k+1) for wall k; point, normal (M, 2);
-fn, ft (M,) [N/m], force by i on j = fn n + ft t, t = n rotated +90 deg. Lengths in m, velocities in m/s.
+fn, ft (M,) [N/m], force by i on j = fn n + ft t, t = n rotated +90 deg (`simshear.directions`). Lengths
+in m, velocities in m/s, angles in rad counterclockwise from +y.
 """
 
 from __future__ import annotations
@@ -31,18 +45,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simshear.directions import contact_angles, wrap_axial
+
 __all__ = [
     "CircleStress",
+    "ContactCensus",
     "Coordination",
     "StrainRate",
     "VoidRatio",
+    "binned_mean",
+    "boundary_average_stress",
     "circle_mask",
     "circle_strain_rate",
     "circle_stress",
     "circle_stress_eq9",
+    "contact_census",
+    "contact_forces",
     "coordination_number",
     "disk_circle_overlap",
     "disk_polygon_overlap",
+    "fabric_bins",
+    "fabric_vectors",
+    "harmonic_fit",
     "sliding_fraction",
     "void_ratio_circle",
     "void_ratio_polygon",
@@ -250,9 +274,27 @@ class CircleStress:
     n_contacts: int
 
 
-def _forces(normal, fn, ft):
+def contact_forces(normal, fn, ft) -> np.ndarray:
+    """Force by i on j of each contact, fn n + ft t with t = n rotated +90 deg, (M, 2) [N/m]:
+    normal (M, 2), fn (M,), ft (M,) [N/m]."""
     t = np.stack([-normal[:, 1], normal[:, 0]], axis=1)
     return fn[:, None] * normal + ft[:, None] * t
+
+
+def boundary_average_stress(point, force, area: float) -> np.ndarray:
+    """Mean stress of a specimen from the forces on its boundary, (1/A) sum_c F_c (x) x_c (2, 2) [Pa],
+    compression positive (module docstring): point (M, 2) [m] the wall contact points, force (M, 2)
+    [N/m] the force each wall receives there, area [m^2] of the specimen (width x height for the
+    parallelogram). Symmetrised (the antisymmetric part is the unbalanced moment, ~0 when quasi-static).
+    """
+    x = np.asarray(point, dtype=float)
+    f = np.asarray(force, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 2 or f.shape != x.shape:
+        raise ValueError("point and force must be (M, 2) arrays of equal shape")
+    if not area > 0:
+        raise ValueError("area must be positive")
+    s = f.T @ x / area
+    return 0.5 * (s + s.T)
 
 
 def circle_stress(pos, radius, i, j, point, normal, fn, ft, centre, R: float) -> CircleStress:
@@ -265,7 +307,7 @@ def circle_stress(pos, radius, i, j, point, normal, fn, ft, centre, R: float) ->
     radius = _vector(radius, N, "radius")
     i, j, point, normal, fn, ft = _contacts(i, j, N, point, normal, fn, ft)
     inside = circle_mask(pos, centre, R)
-    F = _forces(normal, fn, ft)  # by i on j
+    F = contact_forces(normal, fn, ft)  # by i on j
     raw = np.zeros((2, 2))
     used = 0
     on_i = inside[i]
@@ -296,7 +338,7 @@ def circle_stress_eq9(pos, i, j, normal, fn, ft, centre, R: float) -> CircleStre
     i, j, normal, fn, ft = _contacts(i, j, N, None, normal, fn, ft)
     inside = circle_mask(pos, centre, R)
     sel = (j >= 0) & inside[i] & inside[np.where(j >= 0, j, 0)]
-    F = _forces(normal[sel], fn[sel], ft[sel])
+    F = contact_forces(normal[sel], fn[sel], ft[sel])
     l = pos[j[sel]] - pos[i[sel]]
     raw = F.T @ l / (np.pi * float(R) ** 2)
     return CircleStress(0.5 * (raw + raw.T), raw, "eq9", np.nan, int(inside.sum()), int(sel.sum()))
@@ -432,3 +474,127 @@ def sliding_fraction(sliding, j=None, *, contacts=None, include_walls: bool = Fa
     if j is not None and not include_walls:
         sel &= _vector(j, s.size, "j", np.int64) >= 0
     return float(s[sel].mean()) if sel.any() else np.nan
+
+
+@dataclass(frozen=True)
+class ContactCensus:
+    """Counts of a contact list: particle-particle ``contacts`` and ``wall_contacts``; the
+    ``coordination_number`` 2 M_pp / N [-]; ``sliding_fraction`` of the particle-particle contacts at
+    the Coulomb limit [-] (0 when there are none, so that a record is always finite)."""
+
+    contacts: int
+    wall_contacts: int
+    coordination_number: float
+    sliding_fraction: float
+
+
+def contact_census(j, sliding, n_particles: int) -> ContactCensus:
+    """The :class:`ContactCensus` of a contact list: j (M,) int (j < 0: a wall), sliding (M,) bool,
+    over ``n_particles`` particles (rattlers included, as PFC counts)."""
+    j = np.asarray(j)
+    pp = j >= 0
+    n_pp = int(np.count_nonzero(pp))
+    return ContactCensus(
+        contacts=n_pp,
+        wall_contacts=int(len(pp) - n_pp),
+        coordination_number=2.0 * n_pp / n_particles,
+        sliding_fraction=float(np.mean(np.asarray(sliding)[pp])) if n_pp else 0.0,
+    )
+
+
+# ------------------------------------------------------------------------------------------- fabric
+def fabric_bins(bin_deg: float) -> tuple[int, float]:
+    """(bins over the half circle, bin width [rad]) of direction histograms of width ``bin_deg`` [deg],
+    which must divide 180."""
+    n_half = 180.0 / bin_deg
+    if bin_deg <= 0 or abs(n_half - round(n_half)) > 1e-9:
+        raise ValueError(f"bin_deg must divide 180, got {bin_deg}")
+    n_half = int(round(n_half))
+    return n_half, np.pi / n_half
+
+
+def binned_mean(theta, values, n_half: int, d: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``values`` (M,) per direction bin of theta (M,) [rad] mod pi (``n_half`` bins of width
+    ``d`` [rad]), repeated over the full circle: (mean (2 n_half,), NaN in empty bins; counts)."""
+    k = np.minimum((np.mod(theta, np.pi) / d).astype(np.int64), n_half - 1)
+    counts = np.bincount(k, minlength=n_half)
+    sums = np.bincount(k, weights=values, minlength=n_half)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    return np.tile(mean, 2), np.tile(counts, 2)
+
+
+def harmonic_fit(centres, values):
+    """Least-squares c0 + c cos 2theta + s sin 2theta over finite values; returns (c0, c, s)."""
+    ok = np.isfinite(values)
+    if ok.sum() < 3:
+        return np.nan, np.nan, np.nan
+    A = np.stack([np.ones(ok.sum()), np.cos(2 * centres[ok]), np.sin(2 * centres[ok])], axis=1)
+    coef, *_ = np.linalg.lstsq(A, values[ok], rcond=None)
+    return tuple(float(x) for x in coef)
+
+
+def fabric_vectors(normal, fn, ft, sel=None, bin_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """The two estimators of :func:`simshear.analysis.fabric.analyse_fabric` (its defaults: f0 from the
+    contacts, bin-width correction, no weights) as 7-vectors [a, theta_a, a_n, theta_n, a_t, theta_t, f0]
+    (angles [rad] in (-pi/2, pi/2], f0 in N/m), without the histograms, fit residuals, standard errors
+    and input checks: the per-record path of a run, about 2x cheaper (0.5 against 1.1 ms for a 467-disk
+    record). Same numbers as ``analyse_fabric`` up to round-off (tested). normal (M, 2), fn, ft (M,)
+    [N/m]; `sel` selects contacts (bool mask or indices); NaN vectors when nothing is selected or
+    f0 <= 0 or a >= 1 (where ``analyse_fabric`` raises). Returns (binned, tensor)."""
+    normal, fn, ft = np.asarray(normal, dtype=float), np.asarray(fn, dtype=float), np.asarray(ft, dtype=float)
+    if sel is not None:
+        normal, fn, ft = normal[sel], fn[sel], ft[sel]
+    M = fn.shape[0]
+    if M == 0:
+        return np.full(7, np.nan), np.full(7, np.nan)
+    theta = contact_angles(normal)
+    n_half, d = fabric_bins(bin_deg)
+    K = d / np.sin(d)
+    z = np.exp(2j * theta)
+    # tensor (moment) estimator
+    m = 2.0 * z.mean()
+    a_ten, th_a_ten = float(abs(m)), 0.5 * float(np.angle(m))
+    wc = 1.0 + a_ten * np.cos(2.0 * (theta - th_a_ten))
+    f0 = float(fn.mean())
+    if f0 <= 0 or np.any(wc <= 0):
+        return np.full(7, np.nan), np.full(7, np.nan)
+    w = z / (wc * f0)
+    mn = 2.0 * np.mean(fn * w)
+    mt = 2j * np.mean(ft * w)
+    # binned estimator (Eqs 6-8) over the half circle: the full circle repeats it, with the same fits
+    k = np.minimum((np.mod(theta, np.pi) / d).astype(np.int64), n_half - 1)
+    counts = np.bincount(k, minlength=n_half)
+    centres = (np.arange(2 * n_half) + 0.5) * d
+    E = np.tile(counts, 2) / (2.0 * M * d)
+    cE = np.sum(E * np.cos(2 * centres)) * d * K
+    sE = np.sum(E * np.sin(2 * centres)) * d * K
+    fn_mean, _ = binned_mean(theta, fn, n_half, d)
+    ft_mean, _ = binned_mean(theta, ft, n_half, d)
+    _, cn, sn = harmonic_fit(centres, fn_mean)
+    _, ct, st = harmonic_fit(centres, ft_mean)
+    ang = wrap_axial(
+        np.array(
+            [
+                0.5 * np.arctan2(sE, cE),
+                0.5 * np.arctan2(sn, cn),
+                0.5 * np.arctan2(ct, -st),
+                th_a_ten,
+                0.5 * np.angle(mn),
+                0.5 * np.angle(mt),
+            ]
+        )
+    )
+    binned = np.array(
+        [
+            2.0 * np.hypot(cE, sE),
+            ang[0],
+            K * np.hypot(cn, sn) / f0,
+            ang[1],
+            K * np.hypot(ct, st) / f0,
+            ang[2],
+            f0,
+        ]
+    )
+    tensor = np.array([a_ten, ang[3], abs(mn), ang[4], abs(mt), ang[5], f0])
+    return binned, tensor

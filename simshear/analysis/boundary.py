@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from simshear.measure import boundary_average_stress  # measured at every record of a run (one copy)
+
 __all__ = [
     "BOTTOM",
     "LEFT",
@@ -74,22 +76,6 @@ def boundary_stress(wall_force, height, width: float, side_wall_angle=None) -> n
     with np.errstate(divide="ignore", invalid="ignore"):
         s[:, 0, 0] = (f[:, RIGHT, 0] - f[:, LEFT, 0]) / (2.0 * h) + sxy * np.tan(phi)
     return s
-
-
-def boundary_average_stress(point, force, area: float) -> np.ndarray:
-    """Mean stress of a specimen from the forces on its boundary, (1/A) sum_c F_c (x) x_c (2, 2) [Pa],
-    compression positive (module docstring): point (M, 2) [m] the wall contact points, force (M, 2)
-    [N/m] the force each wall receives there, area [m^2] of the specimen (width x height for the
-    parallelogram). Symmetrised (the antisymmetric part is the unbalanced moment, ~0 when quasi-static).
-    """
-    x = np.asarray(point, dtype=float)
-    f = np.asarray(force, dtype=float)
-    if x.ndim != 2 or x.shape[1] != 2 or f.shape != x.shape:
-        raise ValueError("point and force must be (M, 2) arrays of equal shape")
-    if not area > 0:
-        raise ValueError("area must be positive")
-    s = f.T @ x / area
-    return 0.5 * (s + s.T)
 
 
 def boundary_strain_increments(shear_strain, volumetric_strain) -> np.ndarray:

@@ -62,7 +62,13 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from simshear.analysis.tensors import wrap_axial
+# the angle convention and the per-record fabric estimator live outside the analysis (a run measures the
+# fabric at every record); their names stay importable from here
+from simshear.directions import contact_angles, direction, tangent, wrap_axial
+from simshear.measure import binned_mean as _binned_mean
+from simshear.measure import fabric_bins as _bins
+from simshear.measure import fabric_vectors
+from simshear.measure import harmonic_fit as _harmonic_lsq
 
 __all__ = [
     "Anisotropy",
@@ -81,26 +87,6 @@ __all__ = [
 _TWO_PI = 2.0 * np.pi
 
 
-def contact_angles(normal) -> np.ndarray:
-    """Angle [rad] of each unit normal (M, 2), counterclockwise from +y, in [0, 2pi)."""
-    n = np.asarray(normal, dtype=float)
-    if n.ndim != 2 or n.shape[1] != 2:
-        raise ValueError(f"normal must have shape (M, 2), got {n.shape}")
-    return np.mod(np.arctan2(-n[:, 0], n[:, 1]), _TWO_PI)
-
-
-def direction(theta) -> np.ndarray:
-    """Unit vector(s) (-sin theta, cos theta) for angle(s) theta [rad]; shape (..., 2)."""
-    theta = np.asarray(theta, dtype=float)
-    return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
-
-
-def tangent(normal) -> np.ndarray:
-    """t = n rotated by +90 deg (counterclockwise): (n_x, n_y) -> (-n_y, n_x). Shape (M, 2)."""
-    n = np.asarray(normal, dtype=float)
-    return np.stack([-n[..., 1], n[..., 0]], axis=-1)
-
-
 def fourier_E(theta, a, theta_a) -> np.ndarray:
     """Eq (3): E(theta) = (1 + a cos 2(theta - theta_a)) / (2pi) [1/rad]."""
     return (1.0 + a * np.cos(2.0 * (np.asarray(theta) - theta_a))) / _TWO_PI
@@ -114,14 +100,6 @@ def fourier_fn(theta, f0, a_n, theta_n) -> np.ndarray:
 def fourier_ft(theta, f0, a_t, theta_t) -> np.ndarray:
     """Eq (5): ft_bar(theta) = -f0 a_t sin 2(theta - theta_t) [unit of f0]."""
     return -f0 * a_t * np.sin(2.0 * (np.asarray(theta) - theta_t))
-
-
-def _bins(bin_deg: float) -> tuple[int, float]:
-    n_half = 180.0 / bin_deg
-    if bin_deg <= 0 or abs(n_half - round(n_half)) > 1e-9:
-        raise ValueError(f"bin_deg must divide 180, got {bin_deg}")
-    n_half = int(round(n_half))
-    return n_half, np.pi / n_half
 
 
 def contact_distribution(theta, weights=None, bin_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
@@ -142,25 +120,6 @@ def contact_distribution(theta, weights=None, bin_deg: float = 10.0) -> tuple[np
     E = np.tile(half, 2) / (2.0 * w.sum() * d)
     centres = (np.arange(2 * n_half) + 0.5) * d
     return centres, E
-
-
-def _binned_mean(theta, values, n_half, d):
-    k = np.minimum((np.mod(theta, np.pi) / d).astype(np.int64), n_half - 1)
-    counts = np.bincount(k, minlength=n_half)
-    sums = np.bincount(k, weights=values, minlength=n_half)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
-    return np.tile(mean, 2), np.tile(counts, 2)
-
-
-def _harmonic_lsq(centres, values):
-    """Least-squares c0 + c cos 2theta + s sin 2theta over finite values; returns (c0, c, s)."""
-    ok = np.isfinite(values)
-    if ok.sum() < 3:
-        return np.nan, np.nan, np.nan
-    A = np.stack([np.ones(ok.sum()), np.cos(2 * centres[ok]), np.sin(2 * centres[ok])], axis=1)
-    coef, *_ = np.linalg.lstsq(A, values[ok], rcond=None)
-    return tuple(float(x) for x in coef)
 
 
 def _rel_rms(hist, fit, scale):
@@ -412,71 +371,6 @@ def analyse_fabric(
         tensor=tensor,
         bin_deg=bin_deg,
     )
-
-
-def fabric_vectors(normal, fn, ft, sel=None, bin_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-    """The two estimators of :func:`analyse_fabric` (its defaults: f0 from the contacts, bin-width
-    correction, no weights) as 7-vectors [a, theta_a, a_n, theta_n, a_t, theta_t, f0], without the
-    histograms, fit residuals, standard errors and input checks: the per-record path of a run, about
-    2x cheaper (0.5 against 1.1 ms for a 467-disk record). Same numbers as ``analyse_fabric`` up to round-off (tested). `sel` selects contacts
-    (bool mask or indices); NaN vectors when nothing is selected or f0 <= 0 or a >= 1 (where
-    ``analyse_fabric`` raises). Returns (binned, tensor)."""
-    normal, fn, ft = np.asarray(normal, dtype=float), np.asarray(fn, dtype=float), np.asarray(ft, dtype=float)
-    if sel is not None:
-        normal, fn, ft = normal[sel], fn[sel], ft[sel]
-    M = fn.shape[0]
-    if M == 0:
-        return np.full(7, np.nan), np.full(7, np.nan)
-    theta = contact_angles(normal)
-    n_half, d = _bins(bin_deg)
-    K = d / np.sin(d)
-    z = np.exp(2j * theta)
-    # tensor (moment) estimator
-    m = 2.0 * z.mean()
-    a_ten, th_a_ten = float(abs(m)), 0.5 * float(np.angle(m))
-    wc = 1.0 + a_ten * np.cos(2.0 * (theta - th_a_ten))
-    f0 = float(fn.mean())
-    if f0 <= 0 or np.any(wc <= 0):
-        return np.full(7, np.nan), np.full(7, np.nan)
-    w = z / (wc * f0)
-    mn = 2.0 * np.mean(fn * w)
-    mt = 2j * np.mean(ft * w)
-    # binned estimator (Eqs 6-8) over the half circle: the full circle repeats it, with the same fits
-    k = np.minimum((np.mod(theta, np.pi) / d).astype(np.int64), n_half - 1)
-    counts = np.bincount(k, minlength=n_half)
-    centres = (np.arange(2 * n_half) + 0.5) * d
-    E = np.tile(counts, 2) / (2.0 * M * d)
-    cE = np.sum(E * np.cos(2 * centres)) * d * K
-    sE = np.sum(E * np.sin(2 * centres)) * d * K
-    fn_mean, _ = _binned_mean(theta, fn, n_half, d)
-    ft_mean, _ = _binned_mean(theta, ft, n_half, d)
-    _, cn, sn = _harmonic_lsq(centres, fn_mean)
-    _, ct, st = _harmonic_lsq(centres, ft_mean)
-    ang = wrap_axial(
-        np.array(
-            [
-                0.5 * np.arctan2(sE, cE),
-                0.5 * np.arctan2(sn, cn),
-                0.5 * np.arctan2(ct, -st),
-                th_a_ten,
-                0.5 * np.angle(mn),
-                0.5 * np.angle(mt),
-            ]
-        )
-    )
-    binned = np.array(
-        [
-            2.0 * np.hypot(cE, sE),
-            ang[0],
-            K * np.hypot(cn, sn) / f0,
-            ang[1],
-            K * np.hypot(ct, st) / f0,
-            ang[2],
-            f0,
-        ]
-    )
-    tensor = np.array([a_ten, ang[3], abs(mn), ang[4], abs(mt), ang[5], f0])
-    return binned, tensor
 
 
 def anisotropy_series(results, estimator: str = "binned") -> dict[str, np.ndarray]:

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simshear.directions import wrap_axial  # the project's angle convention (one copy)
+
 __all__ = [
     "Principal",
     "as_tensor",
@@ -84,13 +86,6 @@ def mobilised_friction_angle(s) -> np.ndarray:
     r = stress_ratio(s)
     with np.errstate(invalid="ignore"):
         return np.where((r >= 0) & (r <= 1), np.arcsin(np.clip(r, 0.0, 1.0)), np.nan)
-
-
-def wrap_axial(angle) -> np.ndarray:
-    """Wrap an axial angle [rad] (period pi) to (-pi/2, pi/2]."""
-    a = np.asarray(angle, dtype=float)
-    w = np.mod(a + 0.5 * np.pi, np.pi) - 0.5 * np.pi  # in [-pi/2, pi/2)
-    return np.where(np.isclose(w, -0.5 * np.pi, rtol=0.0, atol=1e-15), 0.5 * np.pi, w)
 
 
 def major_direction(s) -> np.ndarray:

@@ -51,11 +51,8 @@ from typing import Any
 import numpy as np
 
 from simshear import measure
-from simshear.analysis.boundary import boundary_average_stress
-from simshear.analysis.fabric import fabric_vectors, tangent
 from simshear.config import SimpleShearConfig, densest_void_ratio, dump, loads
 from simshear.core import ENERGY_GROWTH, OVERLAP, NumericalError
-from simshear.core.loop import I_REBUILD
 from simshear.engine import Engine, warmup
 from simshear.errors import ConfigError, Interrupted, RunFileError
 from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, read_checkpoint, read_run
@@ -150,28 +147,6 @@ class SceneState:
 # Engine helpers
 
 
-def move_wall(eng: Engine, k: int, shift) -> None:
-    """Translate wall k (with its pivot) by shift (2,) [m]; neighbour lists are rebuilt before the next step."""
-    d = np.asarray(shift, dtype=np.float64)
-    w = eng.walls
-    w.p0[k] += d
-    w.p1[k] += d
-    w.pivot[k] += d
-    eng.ist[I_REBUILD] = 1
-
-
-def set_radii(eng: Engine, radius: np.ndarray) -> None:
-    """Change the radii (masses stay) and have the neighbour lists rebuilt before the next step."""
-    eng.particles.radius[:] = radius
-    eng.ist[I_REBUILD] = 1
-
-
-def reset_energy(eng: Engine) -> None:
-    """Start the energy budget afresh from the current state (at the start of a stage)."""
-    eng.energy_acc[:] = 0.0
-    eng.energy_ref[:] = (eng.kinetic_energy(), eng.elastic_energy())
-
-
 def contact_dict(eng: Engine) -> dict[str, np.ndarray]:
     """The engine's contact list as a mapping of arrays (see `simshear.state.ContactList`)."""
     c = eng.contacts()
@@ -236,7 +211,7 @@ def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, An
     )
     rate = measure.circle_strain_rate(p.pos, p.vel, centre, R)
     pp = c["j"] >= 0
-    n_pp = int(np.count_nonzero(pp))
+    census = measure.contact_census(c["j"], c["sliding"], p.n)
     energy = eng.energy()
     row = {
         "shear_strain": st.gamma,
@@ -251,29 +226,27 @@ def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, An
         "spin": rate.spin,
         "void_ratio": measure.void_ratio_polygon(p.pos, p.radius, corners).e,
         "circle_porosity": stress.porosity,
-        "contacts": n_pp,
-        "wall_contacts": int(len(pp) - n_pp),
-        "coordination_number": 2.0 * n_pp / p.n,
-        "sliding_fraction": float(np.mean(c["sliding"][pp])) if n_pp else 0.0,
+        "contacts": census.contacts,
+        "wall_contacts": census.wall_contacts,
+        "coordination_number": census.coordination_number,
+        "sliding_fraction": census.sliding_fraction,
         "unbalanced_force_ratio": unbalanced_ratio(eng, c),
         "max_overlap_ratio": max_overlap_ratio(p.radius, c),
         "wall_force": w.force.copy(),
         "wall_position": np.stack([w.p0, w.p1], axis=1),
         # the specimen's mean stress from the first moment of the wall contact forces (what the
         # resultants in wall_force cannot give: the side walls' pressure varies along them)
-        "wall_stress": boundary_average_stress(
-            c["point"][~pp],
-            c["fn"][~pp, None] * c["normal"][~pp] + c["ft"][~pp, None] * tangent(c["normal"][~pp]),
-            width * h,
+        "wall_stress": measure.boundary_average_stress(
+            c["point"][~pp], measure.contact_forces(c["normal"][~pp], c["fn"][~pp], c["ft"][~pp]), width * h
         ),
     }
     row.update({f"energy_{k}": v for k, v in energy.items()})
     # contact-normal and contact-force anisotropies at every record (Eqs 3-8), particle-particle contacts
     # in the circle (contact point inside) and in the whole specimen: [a, theta_a, a_n, theta_n, a_t,
-    # theta_t, f0] with angles in rad counterclockwise from +y (see simshear.analysis.fabric)
+    # theta_t, f0] with angles in rad counterclockwise from +y (see simshear.measure.fabric_vectors)
     inside = measure.circle_mask(c["point"], centre, R)
     for region, sel in (("circle", inside & pp), ("all", pp)):
-        row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = fabric_vectors(
+        row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = measure.fabric_vectors(
             c["normal"], c["fn"], c["ft"], sel
         )
     return row
@@ -359,11 +332,11 @@ class SimpleShear:
         self.timing["compile_s"] += warmup(self.cfg.numerics.threads)
         eng = self._engine(particles, walls, friction=friction)
         full = eng.particles.radius.copy()  # internal (reordered) particle order
-        set_radii(eng, full * INITIAL_SCALE)  # placed small (masses and timestep are of the full disks)
+        eng.set_radii(full * INITIAL_SCALE)  # placed small (masses and timestep are of the full disks)
         n_inc = 40
         relax = max(20, int(0.002 / eng.dt))
         for s in np.linspace(INITIAL_SCALE, 1.0, n_inc + 1)[1:]:
-            set_radii(eng, full * s)
+            eng.set_radii(full * s)
             self._advance(eng, relax)
         self._advance(eng, 5 * relax)
         return eng
@@ -438,7 +411,7 @@ class SimpleShear:
         eng.gravity[:] = 0.0
         p = eng.particles
         top = float(np.max(p.pos[:, 1] + p.radius))
-        move_wall(eng, TOP, (0.0, top - height(eng.walls)))
+        eng.translate_wall(TOP, (0.0, top - height(eng.walls)))
         return eng
 
     def _consolidate_once(self, mu: float) -> Engine:
@@ -539,8 +512,8 @@ class SimpleShear:
         st.gamma = 0.0
         st.shear_start_step = eng.step
         eng.mu_pp = sh.friction
-        reset_energy(eng)  # the budget is reported over the shear stage
-        st.elastic0 = float(eng.energy_ref[1])
+        eng.reset_energy()  # the budget is reported over the shear stage
+        st.elastic0 = eng.reference_energy["elastic"]
         w = eng.walls
         w.omega[LEFT] = w.omega[RIGHT] = -sh.side_wall_rate
         w.set_servo(
