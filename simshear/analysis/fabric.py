@@ -78,6 +78,7 @@ __all__ = [
     "contact_angles",
     "contact_distribution",
     "direction",
+    "fabric_vectors",
     "fourier_E",
     "fourier_fn",
     "fourier_ft",

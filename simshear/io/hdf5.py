@@ -342,7 +342,9 @@ def results_digest(path: str | Path) -> dict[str, str]:
         names: list[str] = []
         for g in RESULT_GROUPS:
             if g in f:
-                f[g].visititems(lambda k, v, g=g: names.append(f"{g}/{k}") if isinstance(v, h5py.Dataset) else None)
+                f[g].visititems(
+                    lambda k, v, g=g: names.append(f"{g}/{k}") if isinstance(v, h5py.Dataset) else None
+                )
         total = hashlib.sha256()
         for name in sorted(names):
             a = np.ascontiguousarray(f[name][()])
