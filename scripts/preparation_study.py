@@ -44,8 +44,8 @@ def _cyclic(sim: ss.SimpleShear, mu: float, amplitude: float, cycles: int, rate:
     """Oedometric compression at mu, then `cycles` cycles of simple shear of amplitude `amplitude`
     (side walls 0 -> +a -> 0 -> -a -> 0 at `rate` rad/s, the top wall following), then consolidation."""
     cfg = sim.cfg
-    eng = sim._gas()
-    sim._settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
+    eng = sim.test.gas()
+    sim.test.settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
     w = eng.walls
     w.follow_yref[ss.TOP] = float(w.p0[ss.BOTTOM, 1])
     quarter = int(round(amplitude / rate / eng.dt))
@@ -53,11 +53,11 @@ def _cyclic(sim: ss.SimpleShear, mu: float, amplitude: float, cycles: int, rate:
         for sign in (1, -1, -1, 1):
             w.omega[ss.LEFT] = w.omega[ss.RIGHT] = -sign * rate
             w.follow_rate[ss.TOP] = sign * rate
-            sim._advance(eng, quarter)
+            sim.driver.advance(eng, quarter)
     w.omega[:] = 0.0
     w.follow_rate[:] = 0.0
     w.vel[ss.TOP, 0] = 0.0
-    return sim._settle(eng, cfg.consolidation.friction, "consolidation")
+    return sim.test.settle(eng, cfg.consolidation.friction, "consolidation")
 
 
 def measure(protocol: str, mu: float, seed: int, cyclic: tuple[float, int] | None = None) -> dict:
@@ -67,7 +67,7 @@ def measure(protocol: str, mu: float, seed: int, cyclic: tuple[float, int] | Non
     cfg = cfgmod.load(CONFIG, overrides)
     sim = ss.SimpleShear(cfg, "unused.h5")
     t0 = time.perf_counter()
-    eng = _cyclic(sim, mu, *cyclic) if cyclic else sim._consolidate_once(mu)
+    eng = _cyclic(sim, mu, *cyclic) if cyclic else sim.test.consolidate_once(mu)
     wall = time.perf_counter() - t0
     sim.st.h0 = ss.height(eng.walls)
     row = ss.observe(eng, cfg, sim.st)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import yaml
 from pydantic import (
@@ -393,6 +393,9 @@ class ParticlesNumerics(Numerics):
 
 class ParticlesOutput(Strict):
     interval: int = Field(100, ge=1, description="record observables and a frame every this many steps [-]")
+    checkpoint_interval: Positive = Field(
+        30.0, description="write a checkpoint at least this often while running [s of wall time]"
+    )
 
 
 class ParticlesConfig(Strict):
@@ -409,9 +412,15 @@ class ParticlesConfig(Strict):
     numerics: ParticlesNumerics = ParticlesNumerics()
 
 
+#: the config union: one model per scene, tagged by `scene` (a new scene adds its model here, and its
+#: module in simshear/scenes: see simshear.scenes.registry)
 Config = Annotated[SimpleShearConfig | ParticlesConfig, Field(discriminator="scene")]
 _adapter: TypeAdapter = TypeAdapter(Config)
-SCENES = ("simple_shear", "particles")
+#: scene name -> its config model, from the union
+MODELS: dict[str, type[BaseModel]] = {
+    get_args(m.model_fields["scene"].annotation)[0]: m for m in get_args(get_args(Config)[0])
+}
+SCENES = tuple(MODELS)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -437,7 +446,7 @@ def _allowed_keys(model: type[BaseModel] | None) -> str:
 def _model_at(data: Any, loc: tuple[Any, ...]) -> type[BaseModel] | None:
     """The pydantic model that owns the mapping at `loc` (for 'unknown key' messages)."""
     scene = data.get("scene") if isinstance(data, dict) else None
-    model: Any = {"simple_shear": SimpleShearConfig, "particles": ParticlesConfig}.get(scene)
+    model: Any = MODELS.get(scene)
     for item in loc:
         if model is None:
             return None

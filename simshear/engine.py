@@ -433,6 +433,30 @@ class Engine:
         `reset_energy`)."""
         return {"kinetic": float(self.energy_ref[0]), "elastic": float(self.energy_ref[1])}
 
+    @staticmethod
+    def stability_limit(
+        particles: Particles,
+        kn_pp: float,
+        ks_pp: float,
+        kn_pw: float | None = None,
+        ks_pw: float | None = None,
+        n_contacts: int = 6,
+    ) -> float:
+        """The stability limit `dt_crit` [s] that an engine of these particles (fixed ones excluded) and
+        contact stiffnesses [N/m] has, without building one: what `simshear.plan` checks and prints
+        before a run (the constructor computes its `dt_crit` from the same arguments)."""
+        kn_pw = kn_pp if kn_pw is None else kn_pw
+        ks_pw = ks_pp if ks_pw is None else ks_pw
+        return critical_timestep(
+            particles.mass,
+            particles.inertia,
+            particles.radius,
+            max(float(kn_pp), float(kn_pw)),
+            max(float(ks_pp), float(ks_pw)),
+            n_contacts,
+            particles.fixed,
+        )
+
     def warmup(self) -> float:
         """Compile (or load from cache) the kernels this engine uses; returns seconds (also `compile_s`)."""
         self.compile_s = warmup(self.threads)

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from simshear.config import Numerics, ParticlesConfig, SimpleShearConfig
+from simshear.config import Numerics
 from simshear.errors import ConfigError
 
 #: the most rows of the series and frames a run may write (the paper's test writes 151 rows and 19
@@ -25,10 +25,9 @@ BYTES_PER_PARTICLE = 1600
 #: (8 fields, 80 B each); the file budget is MAX_FILE_BYTES
 FRAME_BYTES_PER_PARTICLE = 216
 MAX_FILE_BYTES = 10 * 2**30
-#: cost of a particle-step on one core [s] (README, Performance: 0.034-0.040 us) and of placing one
-#: disk at random [s] (measured 25 us, pure Python, once per preparation trial)
+#: cost of a particle-step on one core [s] (README, Performance: 0.034-0.040 us); a scene's plan adds
+#: its own pure-Python work (e.g. placing disks)
 STEP_COST_S = 0.04e-6
-PLACEMENT_COST_S = 25e-6
 
 
 @dataclass
@@ -67,15 +66,18 @@ def choose_timestep(numerics: Numerics, critical: float) -> float:
     return numerics.timestep_factor * critical
 
 
-def _critical(radii: list[float], density: float, stiff: dict[str, float]) -> float:
-    """The core's stability bound for these disks (the same number the engine computes)."""
-    from simshear.core.integrate import critical_timestep
+def critical_timestep(radius, density: float, stiffness: dict[str, float], fixed=None) -> float:
+    """The engine's stability limit for disks of these radii (N,) [m] and density [kg/m^3] with these
+    contact stiffnesses [N/m] (`Material.contact_stiffness`), fixed (N,) bool excluded: the number the
+    engine will compute (`Engine.stability_limit`) [s]."""
+    from simshear.engine import Engine
+    from simshear.state import Particles
 
-    r = np.asarray(radii, dtype=np.float64)
-    m = density * np.pi * r * r
-    kn = max(stiff["kn_pp"], stiff["kn_pw"])
-    ks = max(stiff["ks_pp"], stiff["ks_pw"])
-    return critical_timestep(m, 0.5 * m * r * r, r, kn, ks)
+    r = np.asarray(radius, dtype=np.float64)
+    disks = Particles.from_disks(np.zeros((r.size, 2)), r, density, fixed=fixed)
+    return Engine.stability_limit(
+        disks, stiffness["kn_pp"], stiffness["ks_pp"], stiffness["kn_pw"], stiffness["ks_pw"]
+    )
 
 
 def available_memory() -> float:
@@ -90,13 +92,11 @@ def available_memory() -> float:
     return math.inf
 
 
-def _check_budget(cfg, p: Plan) -> None:
-    """Refuse a run that the output budget or the machine's memory cannot take, naming the keys."""
+def _check_budget(keys: dict[str, str], p: Plan) -> None:
+    """Refuse a run that the output budget or the machine's memory cannot take, naming the keys
+    (`keys`: the scene's config keys of the records, the frames and the particles)."""
     problems = []
-    if isinstance(cfg, SimpleShearConfig):
-        rows_key, frames_key = "output.series_interval", "output.frame_interval"
-    else:
-        rows_key = frames_key = "output.interval"
+    rows_key, frames_key = keys["records"], keys["frames"]
     if p.records > MAX_RECORDS:
         problems.append(
             f"{rows_key}: the run would write {p.records:,} records of the series, more than the budget "
@@ -116,9 +116,8 @@ def _check_budget(cfg, p: Plan) -> None:
     avail = available_memory()
     if p.memory_bytes > avail:
         fits = int(avail / BYTES_PER_PARTICLE)
-        key = "specimen.counts" if isinstance(cfg, SimpleShearConfig) else "disks"
         problems.append(
-            f"{key}: {p.n_particles:,} particles need about {p.memory_bytes / 2**30:.1f} GiB "
+            f"{keys['particles']}: {p.n_particles:,} particles need about {p.memory_bytes / 2**30:.1f} GiB "
             f"({BYTES_PER_PARTICLE} bytes each), more than the {avail / 2**30:.1f} GiB available; "
             f"this machine fits about {fits:,}"
         )
@@ -126,71 +125,41 @@ def _check_budget(cfg, p: Plan) -> None:
         raise ConfigError(problems)
 
 
-def plan(cfg: SimpleShearConfig | ParticlesConfig) -> Plan:
-    """What `cfg` will do; raises ConfigError for what it cannot do (an explicit timestep above the
-    stability limit, more records or frames than the budget, more memory than the machine has)."""
+def plan(cfg) -> Plan:
+    """What `cfg` will do (its scene's `plan` from `simshear.scenes.registry`, with the timestep,
+    memory and wall time worked out here); raises ConfigError for what it cannot do (an explicit
+    timestep above the stability limit, more records or frames than the budget, more memory than the
+    machine has)."""
+    from simshear.scenes.registry import for_config
+
+    sp = for_config(cfg).plan(cfg)
     stiff = cfg.material.contact_stiffness()
-    if isinstance(cfg, SimpleShearConfig):
-        radii = list(cfg.specimen.radii)
-        n = cfg.specimen.n_particles
-    else:
-        radii = sorted({d.radius for d in cfg.disks})
-        n = len(cfg.disks)
-    crit = _critical(radii, cfg.material.density, stiff)
+    crit = critical_timestep(sp.radius, cfg.material.density, stiff, sp.fixed)
     dt = choose_timestep(cfg.numerics, crit)
     p = Plan(
         scene=cfg.scene,
-        n_particles=n,
-        masses={f"{r:g}": disk_mass(r, cfg.material.density) for r in radii},
+        n_particles=sp.n_particles,
+        masses={f"{r:g}": disk_mass(r, cfg.material.density) for r in sp.mass_radii},
         contact_stiffness=stiff,
         critical_timestep=crit,
         timestep=dt,
+        stages=[{**st, "steps": math.ceil(st["time_s"] / dt)} for st in sp.stages],
+        notes=list(sp.notes),
+        records=sp.records,
+        frames=sp.frames,
     )
-    if isinstance(cfg, SimpleShearConfig):
-        sh = cfg.shear
-        h = cfg.specimen.height
-        rate = sh.side_wall_rate if sh.top_motion == "follow_side_walls" else sh.top_velocity / h
-        t_shear = sh.target_shear_strain / rate
-        p.stages = [
-            {
-                "name": "preparation and consolidation",
-                "time_s": cfg.consolidation.max_time,
-                "steps": math.ceil(cfg.consolidation.max_time / dt),
-                "bound": "at most",
-            },
-            {"name": "shear", "time_s": t_shear, "steps": math.ceil(t_shear / dt), "bound": "about"},
-        ]
-        p.notes.append(f"specimen height for e = {cfg.specimen.void_ratio}: {h:.5g} m")
-        p.notes.append(f"nominal shear rate {rate:.4g} 1/s")
-        if sh.top_motion == "configured" and not math.isclose(
-            sh.top_velocity, sh.side_wall_rate * h, rel_tol=0.02
-        ):
-            p.notes.append(
-                f"top_velocity {sh.top_velocity:g} m/s differs from side_wall_rate x height "
-                f"{sh.side_wall_rate * h:.4g} m/s: the top wall's ends drift along the side walls"
-            )
-        out = cfg.output
-        p.records = math.floor(sh.target_shear_strain / out.series_interval + 1e-9) + 1
-        p.frames = (
-            math.floor(sh.target_shear_strain / out.frame_interval + 1e-9) + 1 + len(set(out.frame_strains))
-        )
-        placement = cfg.specimen.max_preparation_trials * n * PLACEMENT_COST_S
-    else:
-        p.stages = [
-            {"name": "run", "time_s": cfg.duration, "steps": math.ceil(cfg.duration / dt), "bound": ""}
-        ]
-        p.records = p.frames = p.stages[0]["steps"] // cfg.output.interval + 1
-        placement = 0.0
-    p.memory_bytes = float(n) * BYTES_PER_PARTICLE
-    steps = sum(st["steps"] for st in p.stages)
-    if isinstance(cfg, SimpleShearConfig):  # every preparation trial may run to consolidation.max_time
-        steps += (cfg.specimen.max_preparation_trials - 1) * p.stages[0]["steps"]
-    p.wall_s = placement + steps * n * STEP_COST_S
+    if sp.every_steps:  # records and frames every this many steps of the (one) stage
+        p.records = p.frames = p.stages[0]["steps"] // sp.every_steps + 1
+    for st in p.stages:  # the keys in the order `simshear validate` prints them
+        st["bound"] = st.pop("bound")
+    p.memory_bytes = float(p.n_particles) * BYTES_PER_PARTICLE
+    steps = sum(st["steps"] for st in p.stages) + sp.repeats * (p.stages[0]["steps"] if p.stages else 0)
+    p.wall_s = sp.extra_wall_s + steps * p.n_particles * STEP_COST_S
     p.notes.append(
         f"estimated memory {p.memory_bytes / 2**20:.3g} MiB; wall time at most about {_duration(p.wall_s)} "
         "on one core"
     )
-    _check_budget(cfg, p)
+    _check_budget(sp.keys, p)
     return p
 
 

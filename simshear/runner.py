@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from simshear.config import ParticlesConfig, SimpleShearConfig
 from simshear.core import NumericalError
 from simshear.errors import ConfigError, SimshearError
 from simshear.scenes import in_config_terms
@@ -94,10 +93,9 @@ class _Progress:
         self.bar.update(self.task, completed=min(max(frac, 0.0), 1.0), stage=info.get("stage", ""), info=text)
 
 
-def run_config(
-    cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool = False, overwrite: bool = False
-) -> RunSummary:
-    """Run a validated config and write `out`; raises SimshearError subclasses on failure.
+def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False) -> RunSummary:
+    """Run a validated config (of any registered scene) and write `out`; raises SimshearError
+    subclasses on failure.
 
     `out` is locked for the whole run (`simshear.io.hdf5.run_lock`: a second writer is refused); an
     existing run file there is refused unless `overwrite`, and then kept until the new run's first
@@ -116,59 +114,35 @@ def run_config(
         raise ConfigError(in_config_terms(str(exc))) from exc
 
 
-def _run_config(
-    cfg: SimpleShearConfig | ParticlesConfig, out: Path, quiet: bool, overwrite: bool
-) -> RunSummary:
+def _run_config(cfg, out: Path, quiet: bool, overwrite: bool) -> RunSummary:
+    from simshear.driver import Driver
+    from simshear.scenes.registry import for_config
+
     t0 = wallclock.perf_counter()
+    scene = for_config(cfg)
     with _Progress(not quiet) as progress:
-        if isinstance(cfg, SimpleShearConfig):
-            from simshear.scenes.simple_shear import SimpleShear
-
-            sim = SimpleShear(cfg, out, progress, overwrite=overwrite)
-            sim.run()
-            return _shear_summary(sim, out, t0)
-        from simshear.scenes import particles
-
-        eng, timing = particles.run(cfg, out, progress, overwrite=overwrite)
-        wall = wallclock.perf_counter() - t0
-        return RunSummary(
-            out,
-            "particles",
-            eng.step,
-            eng.time,
-            wall,
-            timing["compile_s"],
-            timing["loop_s"],
-            wall - timing["loop_s"] - timing["compile_s"],
-            {},
-            warnings=list(timing.get("warnings", [])),
-        )
+        driver = Driver(scene, scene.program(cfg), cfg, out, progress, overwrite)
+        driver.run()
+        return _summary(scene, driver, out, t0)
 
 
 def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -> RunSummary:
-    """Continue the interrupted run in `out` (simple-shear runs, from their last checkpoint);
-    `overrides` may change numerics.* only."""
-    from simshear.io.hdf5 import read_run, run_lock
-    from simshear.scenes.simple_shear import SimpleShear
+    """Continue the interrupted or failed run in `out` from its last checkpoint (any registered
+    scene); `overrides` may change numerics.* only."""
+    from simshear.driver import Driver
+    from simshear.io.hdf5 import run_lock
+    from simshear.scenes.registry import get
 
     t0 = wallclock.perf_counter()
     out = Path(out)
-    with run_lock(out):
-        run = read_run(out)
-        if run.scene != "simple_shear":
-            from simshear.errors import RunFileError
-
-            raise RunFileError(
-                f"{out}: a {run.scene} run; only simple_shear runs can be resumed (run it again)"
-            )
-        with _Progress(not quiet) as progress:
-            try:
-                sim = SimpleShear.resume(out, progress, overrides)
-                sim.continue_run()
-            except NumericalError as exc:
-                exc.args = (in_config_terms(str(exc)),)
-                raise
-            return _shear_summary(sim, out, t0)
+    with run_lock(out), _Progress(not quiet) as progress:
+        try:
+            driver = Driver.resume(out, progress, overrides)
+            driver.continue_run()
+        except NumericalError as exc:
+            exc.args = (in_config_terms(str(exc)),)
+            raise
+        return _summary(get(driver.scene.name), driver, out, t0)
 
 
 def _shear_inertial_number(out: Path) -> dict[str, Any]:
@@ -208,26 +182,28 @@ def _fabric_warning(out: Path) -> list[str]:
     ]
 
 
-def _shear_summary(sim, out: Path, t0: float) -> RunSummary:
-    eng = sim.eng
-    st = sim.st
+def _summary(scene, driver, out: Path, t0: float) -> RunSummary:
+    """The one-line summary of a run: steps, times, the scene's own figures and every warning (for a
+    shear test also its inertial number and the fabric check, from the run file's series)."""
+    eng = driver.eng
+    timing = driver.timing
     wall = wallclock.perf_counter() - t0
-    inertial = _shear_inertial_number(out)
+    extra, warnings = scene.summary(driver) if scene.summary is not None else ({}, [])
+    warnings = [w for w in driver.program.warnings.splitlines() if w] + warnings
+    if scene.analysis.shear:
+        inertial = _shear_inertial_number(out)
+        if math.isfinite(inertial.get("I", math.nan)):
+            extra = {**extra, "I": f"{inertial['I']:.2g}"}
+        warnings += ([inertial["warning"]] if "warning" in inertial else []) + _fabric_warning(out)
     return RunSummary(
         out=out,
-        scene="simple_shear",
+        scene=scene.name,
         steps=eng.step,
         simulated_s=eng.time,
         wall_s=wall,
-        compile_s=sim.timing["compile_s"],
-        loop_s=sim.timing["loop_s"],
-        bookkeeping_s=wall - sim.timing["loop_s"] - sim.timing["compile_s"],
-        extra={
-            "gamma": f"{st.gamma:.4f}",
-            "e_consolidated": f"{st.consolidation_void_ratio:.4f}",
-            **({"I": f"{inertial['I']:.2g}"} if math.isfinite(inertial.get("I", math.nan)) else {}),
-        },
-        warnings=[w for w in st.warnings.splitlines() if w]
-        + ([inertial["warning"]] if "warning" in inertial else [])
-        + _fabric_warning(out),
+        compile_s=timing["compile_s"],
+        loop_s=timing["loop_s"],
+        bookkeeping_s=wall - timing["loop_s"] - timing["compile_s"],
+        extra=extra,
+        warnings=warnings,
     )

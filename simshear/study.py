@@ -38,7 +38,7 @@ and the RMS difference of the smoothed q/p(gamma) curve from the reference's on 
 "L2" error, in units of q/p). Wall time excludes numba compilation (`SimpleShear.timing`).
 
 Inertial number I = gamma_dot d_mean sqrt(rho / p) (d_mean: mean diameter by number, p: mean stress in
-the circle over the shear). Quasi-static while I < 1e-3 (`QUASI_STATIC_I`): below about 1e-3 the
+the circle over the shear), as the analysis computes it (`simshear.analysis.report.run_inertial_number`). Quasi-static while I < 1e-3 (`QUASI_STATIC_I`): below about 1e-3 the
 stress ratio of sheared disks and spheres no longer depends on the rate (GDR MiDi, Eur. Phys. J. E 14,
 341-365, 2004; the mu(I) law is flat there to within ~0.01 in q/p). A run above it is flagged.
 """
@@ -52,12 +52,13 @@ import sys
 import time as wallclock
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from simshear import config as cfgmod
-from simshear.analysis.report import QUASI_STATIC_I, inertial_number
+from simshear.analysis.report import QUASI_STATIC_I, run_inertial_number
 from simshear.analysis.tensors import mean_stress, stress_ratio
 from simshear.config import SimpleShearConfig
 from simshear.errors import ConfigError, Interrupted, SimshearError
@@ -242,13 +243,11 @@ def outputs(series: dict[str, np.ndarray], cfg: SimpleShearConfig, end_strain: f
         a_peak=float(c.a[k]),
         gamma_max=float(c.gamma[-1]),
     )
-    t = np.asarray(series["time"], dtype=float)
-    g = np.asarray(series["shear_strain"], dtype=float)
-    rate = (g[-1] - g[0]) / (t[-1] - t[0]) if t[-1] > t[0] else math.nan
-    sp = cfg.specimen
-    d_mean = 2.0 * sum(r * n for r, n in zip(sp.radii, sp.counts, strict=True)) / sp.n_particles
-    p_mean = float(np.nanmean(mean_stress(series["stress"])))
-    o.inertial_number = inertial_number(rate, d_mean, cfg.material.density, p_mean)
+    # the analysis's inertial number of the shear (mean rate, mean diameter of the config's disks, mean
+    # stress in the circle): one formula for the run summary, `simshear analyze` and the study
+    shear = SimpleNamespace(config=cfg, n_frames=0)
+    p = mean_stress(series["stress"])
+    o.inertial_number = run_inertial_number(shear, series["shear_strain"], series["time"], p)["I"]
     return o
 
 
@@ -579,9 +578,8 @@ class _sigterm_as_interrupt:
         return False
 
 
-def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor) -> StudyResult:
-    noise_floor = noise_floor and replicas == 1
-    overrides = list(overrides or [])
+def _ladders(knobs: list[str]) -> dict[str, list[float]]:
+    """The ladder of each `--knob NAME=V1,V2,...` (repeats merged), or every default ladder."""
     ladders: dict[str, list[float]] = {}
     for k in knobs:
         name, values = parse_knob(k)
@@ -590,16 +588,24 @@ def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas,
             raise ConfigError(
                 f"--knob {name}: {len(ladders[name])} values; a ladder has at most {MAX_LADDER}"
             )
-    if not ladders:
-        ladders = {k: list(v) for k, v in DEFAULT_LADDERS.items()}
-    base = cfgmod.load(config_path, overrides)
-    if not isinstance(base, SimpleShearConfig):
-        raise ConfigError(
-            f"study: {config_path} is a {base.scene} scene; the study runs simple_shear scenes only"
-        )
-    out = Path(out_dir) if out_dir is not None else Path(f"{base.name}_study")
-    runs_dir = out / "runs"
+    return ladders or {k: list(v) for k, v in DEFAULT_LADDERS.items()}
 
+
+@dataclass
+class _Plan:
+    """The study's runs, validated before any is run: each ladder point (knob, value, label, config),
+    the reference's and the noise floor's configs, the distinct settings {label: (config, particle
+    multiple)} and `config_for(settings, name)`."""
+
+    points: list[tuple[str, float, str, SimpleShearConfig]]
+    ref_settings: dict[str, float]
+    ref_cfg: SimpleShearConfig
+    floor_cfg: SimpleShearConfig | None
+    settings: dict[str, tuple[SimpleShearConfig, float]]
+    config_for: Any
+
+
+def _plan_study(config_path, overrides, base, ladders, noise_floor: bool, replicas: int) -> _Plan:
     ref_settings = {}
     for knob in KNOBS:
         values = ladders.get(knob, []) + [base_value(base, knob)]
@@ -609,7 +615,7 @@ def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas,
         return cfgmod.load(config_path, overrides + knob_overrides(base, settings) + [f"name={name}"])
 
     # validate every config before running anything: a bad ladder value is an exit-2 error up front
-    plan: list[tuple[str, float, str, SimpleShearConfig]] = []
+    points: list[tuple[str, float, str, SimpleShearConfig]] = []
     ref_cfg = config_for(ref_settings, "reference")
     for knob, values in ladders.items():
         for v in values:
@@ -622,16 +628,15 @@ def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas,
                 cfg = ref_cfg if same else config_for({} if is_base else settings, label)
             except ConfigError as exc:
                 raise ConfigError([f"--knob {knob}={v:g} makes an invalid config:", *exc.problems]) from None
-            plan.append((knob, v, label, cfg))
+            points.append((knob, v, label, cfg))
     floor_cfg = None
     if noise_floor:
         floor_cfg = config_for(
             {**ref_settings, "timestep_factor": ref_settings["timestep_factor"] * FLOOR_FACTOR}, "floor"
         )
-
     # every distinct setting once (the base and the reference may appear in several ladders)
     settings: dict[str, tuple[SimpleShearConfig, float]] = {"reference": (ref_cfg, 1.0)}
-    for knob, v, label, cfg in plan:
+    for knob, v, label, cfg in points:
         settings.setdefault(label, (cfg, v if knob == "particles" else 1.0))
     if floor_cfg is not None:
         settings["floor"] = (floor_cfg, 1.0)
@@ -640,94 +645,124 @@ def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas,
         raise ConfigError(
             f"study: {len(settings)} settings x {replicas} replicas = {n_runs:,} runs; at most {MAX_RUNS:,} are allowed"
         )
-    results = _run_settings(settings, base, config_for, runs_dir, replicas, quiet, executor)
+    return _Plan(points, ref_settings, ref_cfg, floor_cfg, settings, config_for)
 
-    def get(label: str, cfg: SimpleShearConfig, multiple: float = 1.0):  # noqa: ARG001
-        """The realisations of one setting: [(meta, series or None)] * replicas."""
-        return results[label]
 
-    ref_runs = get("reference", ref_cfg)
-    bad = [m for m, ser in ref_runs if ser is None]
-    if bad:
-        raise ConfigError(f"study: the reference run failed, nothing to compare with: {bad[0]['message']}")
-    ref_series = [ser for _, ser in ref_runs]
-    ref_gmax = min(outputs(ser, ref_cfg).gamma_max for ser in ref_series)
-    ref_curve, ref_var = ensemble_curve([curves(ser) for ser in ref_series])
+def _stats(values: list[float]) -> tuple[float, float]:
+    """Mean and variance (ddof 1; 0 for one value) of finite values."""
+    v = np.array([x for x in values if math.isfinite(x)])
+    if v.size == 0:
+        return math.nan, math.nan
+    return float(v.mean()), float(v.var(ddof=1)) if v.size > 1 else 0.0
 
-    def stats(values: list[float]) -> tuple[float, float]:
-        """Mean and variance (ddof 1; 0 for one value) of finite values."""
-        v = np.array([x for x in values if math.isfinite(x)])
-        if v.size == 0:
-            return math.nan, math.nan
-        return float(v.mean()), float(v.var(ddof=1)) if v.size > 1 else 0.0
 
-    def make_row(knob, v, label, cfg) -> Row:
-        runs = get(label, cfg, v if knob == "particles" else 1.0)
-        metas = [m for m, _ in runs]
-        failed = [m for m in metas if m["status"] != "ok"]
-        meta0 = failed[0] if failed else metas[0]
+@dataclass
+class _Reference:
+    """The reference's realisations, against which every row's errors are measured."""
 
-        def mean_of(key):
-            x = [float(m.get(key, math.nan)) for m in metas]
-            return float(np.mean(x)) if x else math.nan
+    cfg: SimpleShearConfig
+    series: list[dict[str, np.ndarray]]
+    gamma_max: float
+    curve: Curves
+    var: np.ndarray
 
-        row = Row(
-            knob=knob,
-            value=v,
-            label=label,
-            path=str(runs_dir / f"{label}.h5"),
-            status="failed" if failed else "ok",
-            message=meta0["message"],
-            steps=int(round(mean_of("steps"))),
-            timestep=meta0["timestep"],
-            wall_s=mean_of("wall_s"),  # the cost of ONE run of this setting
-            prep_s=meta0.get("prep_s", math.nan),
-            loop_s=mean_of("loop_s"),
-            compile_s=meta0["compile_s"],
-            warnings=meta0.get("warnings", ""),
-            replicas=len(runs),
-        )
-        if failed:
-            return row
+    @classmethod
+    def of(cls, runs, cfg: SimpleShearConfig) -> _Reference:
+        bad = [m for m, ser in runs if ser is None]
+        if bad:
+            raise ConfigError(
+                f"study: the reference run failed, nothing to compare with: {bad[0]['message']}"
+            )
         series = [ser for _, ser in runs]
-        end = min(END_STRAIN, ref_gmax)
-        outs = [outputs(ser, cfg, end) for ser in series]
-        end = min(end, min(o.gamma_max for o in outs))
-        ref_outs = [outputs(ser, ref_cfg, end) for ser in ref_series]
-        mean_out = Outputs(**{f: stats([getattr(o, f) for o in outs])[0] for f in asdict(Outputs())})
-        row.outputs = mean_out
-        for key, attr in (
-            ("d_peak_qp", "peak_qp"),
-            ("d_gamma_peak", "gamma_peak"),
-            ("d_qp_end", "qp_end"),
-            ("d_epsv_end", "epsv_end"),
-            ("d_a_peak", "a_peak"),
-        ):
-            m1, v1 = stats([getattr(o, attr) for o in outs])
-            m0, v0 = stats([getattr(o, attr) for o in ref_outs])
-            row.errors[key] = m1 - m0
-            if replicas > 1:
-                row.se[key] = math.sqrt(v1 / len(outs) + v0 / len(ref_outs))
         curve, var = ensemble_curve([curves(ser) for ser in series])
-        row.errors["l2_qp"] = l2_distance(curve, ref_curve)
-        if replicas > 1:
-            # the RMS distance two ensemble means would have from the scatter alone (grid of the row)
-            rv = np.interp(curve.gamma, ref_curve.gamma, ref_var)
-            row.se["l2_qp"] = float(np.sqrt(np.mean(var / len(series) + rv / len(ref_series))))
-        row.quasi_static = bool(mean_out.inertial_number < QUASI_STATIC_I)
-        return row
+        return cls(cfg, series, min(outputs(ser, cfg).gamma_max for ser in series), curve, var)
 
-    rows = [make_row(*p) for p in plan]
-    reference = make_row("reference", math.nan, "reference", ref_cfg)
-    floor = (
-        make_row("floor", ref_settings["timestep_factor"] * FLOOR_FACTOR, "floor", floor_cfg)
-        if floor_cfg
-        else None
+
+def _make_row(knob, v, label, cfg, runs, ref: _Reference, runs_dir: Path, replicas: int) -> Row:
+    """The row of one setting from its realisations `runs` [(meta, series or None)]."""
+    metas = [m for m, _ in runs]
+    failed = [m for m in metas if m["status"] != "ok"]
+    meta0 = failed[0] if failed else metas[0]
+
+    def mean_of(key):
+        x = [float(m.get(key, math.nan)) for m in metas]
+        return float(np.mean(x)) if x else math.nan
+
+    row = Row(
+        knob=knob,
+        value=v,
+        label=label,
+        path=str(runs_dir / f"{label}.h5"),
+        status="failed" if failed else "ok",
+        message=meta0["message"],
+        steps=int(round(mean_of("steps"))),
+        timestep=meta0["timestep"],
+        wall_s=mean_of("wall_s"),  # the cost of ONE run of this setting
+        prep_s=meta0.get("prep_s", math.nan),
+        loop_s=mean_of("loop_s"),
+        compile_s=meta0["compile_s"],
+        warnings=meta0.get("warnings", ""),
+        replicas=len(runs),
     )
+    if failed:
+        return row
+    series = [ser for _, ser in runs]
+    end = min(END_STRAIN, ref.gamma_max)
+    outs = [outputs(ser, cfg, end) for ser in series]
+    end = min(end, min(o.gamma_max for o in outs))
+    ref_outs = [outputs(ser, ref.cfg, end) for ser in ref.series]
+    mean_out = Outputs(**{f: _stats([getattr(o, f) for o in outs])[0] for f in asdict(Outputs())})
+    row.outputs = mean_out
+    for key, attr in (
+        ("d_peak_qp", "peak_qp"),
+        ("d_gamma_peak", "gamma_peak"),
+        ("d_qp_end", "qp_end"),
+        ("d_epsv_end", "epsv_end"),
+        ("d_a_peak", "a_peak"),
+    ):
+        m1, v1 = _stats([getattr(o, attr) for o in outs])
+        m0, v0 = _stats([getattr(o, attr) for o in ref_outs])
+        row.errors[key] = m1 - m0
+        if replicas > 1:
+            row.se[key] = math.sqrt(v1 / len(outs) + v0 / len(ref_outs))
+    curve, var = ensemble_curve([curves(ser) for ser in series])
+    row.errors["l2_qp"] = l2_distance(curve, ref.curve)
+    if replicas > 1:
+        # the RMS distance two ensemble means would have from the scatter alone (grid of the row)
+        rv = np.interp(curve.gamma, ref.curve.gamma, ref.var)
+        row.se["l2_qp"] = float(np.sqrt(np.mean(var / len(series) + rv / len(ref.series))))
+    row.quasi_static = bool(mean_out.inertial_number < QUASI_STATIC_I)
+    return row
+
+
+def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor) -> StudyResult:
+    from simshear.scenes.registry import for_config
+
+    noise_floor = noise_floor and replicas == 1
+    overrides = list(overrides or [])
+    ladders = _ladders(knobs)
+    base = cfgmod.load(config_path, overrides)
+    if not for_config(base).study:
+        raise ConfigError(
+            f"study: {config_path} is a {base.scene} scene; the study runs simple_shear scenes only"
+        )
+    out = Path(out_dir) if out_dir is not None else Path(f"{base.name}_study")
+    runs_dir = out / "runs"
+    sp = _plan_study(config_path, overrides, base, ladders, noise_floor, replicas)
+    results = _run_settings(sp.settings, base, sp.config_for, runs_dir, replicas, quiet, executor)
+    ref = _Reference.of(results["reference"], sp.ref_cfg)
+
+    def row(knob, v, label, cfg) -> Row:
+        return _make_row(knob, v, label, cfg, results[label], ref, runs_dir, replicas)
+
+    rows = [row(*p) for p in sp.points]
+    reference = row("reference", math.nan, "reference", sp.ref_cfg)
+    floor_factor = sp.ref_settings["timestep_factor"] * FLOOR_FACTOR
+    floor = row("floor", floor_factor, "floor", sp.floor_cfg) if sp.floor_cfg else None
     mark_pareto(rows)
     rec = recommend(rows, reference, floor)
     res = StudyResult(out, rows, reference, floor, rec)
-    res.files = write_outputs(res, ref_settings)
+    res.files = write_outputs(res, sp.ref_settings)
     return res
 
 

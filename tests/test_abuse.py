@@ -253,7 +253,7 @@ def test_a_refused_void_ratio_in_the_preparation_marks_the_file_failed(tmp_path,
     def overlap(self, mu):
         raise NumericalError(OVERLAP, 123)
 
-    monkeypatch.setattr(simple_shear.SimpleShear, "_consolidate_once", overlap)
+    monkeypatch.setattr(simple_shear.ShearTest, "consolidate_once", overlap)
     out = tmp_path / "v.h5"
     cfg = cfgmod.load(TINY, ["specimen.void_ratio=0.12"])
     sim = simple_shear.SimpleShear(cfg, out)

@@ -18,7 +18,7 @@ from simshear.analysis.tensors import major_direction
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import read_run
 from simshear.scenes import simple_shear as ss
-from simshear.scenes.simple_shear import TOP, SimpleShear, contact_dict, height
+from simshear.scenes.simple_shear import TOP, ShearTest, SimpleShear, contact_dict, height
 
 DENSE = "configs/oda_dense.yaml"
 TINY = "configs/tiny.yaml"
@@ -43,7 +43,7 @@ def _bracket(monkeypatch, relation, overrides=()):
         tried.append(mu)
         return _FakeEngine(relation(mu))
 
-    monkeypatch.setattr(SimpleShear, "_consolidate_once", once)
+    monkeypatch.setattr(ShearTest, "consolidate_once", once)
     monkeypatch.setattr(ss, "void_ratio", lambda eng, width: eng.e)
     cfg = cfgmod.load(DENSE, list(overrides))
     return SimpleShear(cfg, "unused.h5").prepare(), tried
@@ -101,7 +101,7 @@ def _specimen(overrides, mu):
     """The consolidated engine of one preparation trial at friction mu (no bracketing, no shear)."""
     cfg = cfgmod.load(DENSE, overrides)
     sim = SimpleShear(cfg, "unused.h5")
-    return cfg, sim._consolidate_once(mu)
+    return cfg, sim.test.consolidate_once(mu)
 
 
 def _k0_and_fabric(cfg, eng):
@@ -142,13 +142,13 @@ def test_oedometric_preparation_starts_from_a_gas(monkeypatch):
     # growth leaves no contact network: far fewer contacts than particles
     cfg = cfgmod.load(DENSE)
     sim = SimpleShear(cfg, "unused.h5")
-    gas = sim._gas()
+    gas = sim.test.gas()
     assert height(gas.walls) == pytest.approx(cfg.specimen.gas_height)
     assert cfg.specimen.solid_area / (cfg.specimen.width * height(gas.walls)) == pytest.approx(0.6)
     c = contact_dict(gas)
     assert np.count_nonzero(c["j"] >= 0) < 0.5 * gas.particles.n
     # every trial starts from the same gas: a copy, not the cached state itself
-    again = sim._gas()
+    again = sim.test.gas()
     assert again is not gas and np.array_equal(again.particles.pos, gas.particles.pos)
 
 

@@ -26,7 +26,8 @@ SHORT = [
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
+def short_run(tmp_path_factory):
+    """A shortened tiny run through the library (not the session's `short_run` of the command line)."""
     out = tmp_path_factory.mktemp("tiny") / "tiny.h5"
     cfg = cfgmod.load(TINY, SHORT)
     sim = SimpleShear(cfg, out)
@@ -34,8 +35,8 @@ def tiny_run(tmp_path_factory):
     return cfg, sim, read_run(out)
 
 
-def test_run_completes_with_the_series(tiny_run):
-    cfg, sim, run = tiny_run
+def test_run_completes_with_the_series(short_run):
+    cfg, sim, run = short_run
     assert run.status["state"] == "complete"
     gamma = run.series["shear_strain"]
     assert gamma[0] == pytest.approx(0.0, abs=1e-12)
@@ -48,21 +49,21 @@ def test_run_completes_with_the_series(tiny_run):
         assert np.all(np.isfinite(run.series[name])), name
 
 
-def test_servo_holds_the_normal_stress_within_one_percent(tiny_run):
-    cfg, _, run = tiny_run
+def test_servo_holds_the_normal_stress_within_one_percent(short_run):
+    cfg, _, run = short_run
     sigma = run.series["top_normal_stress"]
     assert np.max(np.abs(sigma / cfg.shear.normal_stress - 1.0)) < 0.01
 
 
-def test_void_ratio_target_is_met(tiny_run):
-    cfg, sim, run = tiny_run
+def test_void_ratio_target_is_met(short_run):
+    cfg, sim, run = short_run
     e = run.status["consolidation_void_ratio"]
     assert abs(e - cfg.specimen.void_ratio) <= cfg.specimen.void_ratio_tolerance
     assert run.series["void_ratio"][0] == pytest.approx(e, abs=1e-3)  # the shear starts from it
 
 
-def test_frames_are_at_the_requested_strains(tiny_run):
-    cfg, sim, run = tiny_run
+def test_frames_are_at_the_requested_strains(short_run):
+    cfg, sim, run = short_run
     strains = run.frame_strains()
     step_increment = cfg.shear.side_wall_rate * sim.eng.dt
     for s in cfg.output.frame_strains:
@@ -74,8 +75,8 @@ def test_frames_are_at_the_requested_strains(tiny_run):
     assert len(frame.contacts["i"]) > 30 and np.all(frame.contacts["fn"] >= 0)
 
 
-def test_energy_budget_balances(tiny_run):
-    _, _, run = tiny_run
+def test_energy_budget_balances(short_run):
+    _, _, run = short_run
     err = abs(run.series["energy_error"][-1])
     work = run.series["energy_boundary_work"][-1]
     # The leapfrog budget is exact up to the O(dt^2) mismatch of half-step kinetic energies and the
@@ -83,8 +84,8 @@ def test_energy_budget_balances(tiny_run):
     assert work > 0 and err < 0.01 * work
 
 
-def test_interrupted_and_resumed_equals_uninterrupted(tiny_run, tmp_path):
-    cfg, _, ref = tiny_run
+def test_interrupted_and_resumed_equals_uninterrupted(short_run, tmp_path):
+    cfg, _, ref = short_run
     out = tmp_path / "stopped.h5"
     records = []
 
@@ -92,7 +93,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tiny_run, tmp_path):
         if info.get("stage") == "shear":
             records.append(info["gamma"])
             if len(records) == 7:
-                sim._stop = "test interrupt"  # what the SIGINT handler does
+                sim.request_stop("test interrupt")  # what the SIGINT handler does
 
     sim = SimpleShear(cfg, out, progress=stop_after_some)
     with pytest.raises(Interrupted):
@@ -207,15 +208,15 @@ def test_numerical_failure_exits_3_and_marks_the_file(tmp_path):
     assert run.status["state"] == "failed" and "overlap" in run.status["message"]
 
 
-def test_resume_may_change_numerics_only(tmp_path, tiny_run):
-    cfg, _, _ = tiny_run
+def test_resume_may_change_numerics_only(tmp_path, short_run):
+    cfg, _, _ = short_run
     out = tmp_path / "stopped.h5"
     calls = []
 
     def stop(info):
         calls.append(info)
         if info.get("stage") == "shear" and len(calls) > 3:
-            sim._stop = "test interrupt"
+            sim.request_stop("test interrupt")
 
     sim = SimpleShear(cfg, out, progress=stop)
     with pytest.raises(Interrupted):

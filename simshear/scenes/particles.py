@@ -2,25 +2,30 @@
 
 It is what the verification tests and users' own small experiments run on, and it writes the same
 kind of run file as the simple-shear scene: observables every `output.interval` steps (energies,
-momentum, contact count) and a frame (particles, contacts, walls) at each of them.
+momentum, angular momentum, contact counts, wall forces) and a frame (particles, contacts, walls) at
+each of them, the last at the end of the duration. One stage, "run", on the clock of the steps; it is
+resumable (`simshear run --resume`, bit for bit) from any checkpoint, which the driver writes every
+`output.checkpoint_interval` seconds of wall time and at the end (`simshear.driver`).
+
+A disk whose centre changes side of a wall (within the wall's length) has passed through it: the run
+warns once, naming the first such disk (its index in `disks`) and the step.
 """
 
 from __future__ import annotations
 
 import math
-import time as wallclock
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from simshear.config import ParticlesConfig, dump
-from simshear.engine import Engine, warmup
-from simshear.errors import RunFileError
-from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter
+from simshear import measure
+from simshear.config import ParticlesConfig
+from simshear.driver import AnyOf, At, Driver, Operation, Periodic
+from simshear.engine import Engine
 from simshear.scenes import build_engine
+from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan
 from simshear.state import Particles, Walls
-
-FLUSH_EVERY_S = 30.0  # wall-clock seconds between flushes of the run file
 
 
 def build(cfg: ParticlesConfig) -> Engine:
@@ -50,8 +55,11 @@ def build(cfg: ParticlesConfig) -> Engine:
 
 
 def observe(eng: Engine) -> dict[str, np.ndarray | float | int]:
+    """One record: momentum (2,) [kg m/s per m], angular momentum about the origin [kg m^2/s per m],
+    contact counts, the force each wall receives (W, 2) [N/m], the energy budget [J/m]."""
     p = eng.particles
     c = eng.contacts()
+    census = measure.contact_census(c.j, c.sliding, p.n)
     mom = (p.mass[:, None] * p.vel).sum(axis=0)
     ang = float(
         np.sum(p.mass * (p.pos[:, 0] * p.vel[:, 1] - p.pos[:, 1] * p.vel[:, 0]) + p.inertia * p.omega)
@@ -59,8 +67,8 @@ def observe(eng: Engine) -> dict[str, np.ndarray | float | int]:
     row: dict[str, np.ndarray | float | int] = {
         "momentum": mom,
         "angular_momentum": ang,
-        "contacts": int(np.count_nonzero(c.j >= 0)),
-        "wall_contacts": int(np.count_nonzero(c.j < 0)),
+        "contacts": census.contacts,
+        "wall_contacts": census.wall_contacts,
         "wall_force": eng.walls.force.copy(),
     }
     row.update({f"energy_{k}": v for k, v in eng.energy().items()})
@@ -81,80 +89,153 @@ def wall_sides(eng: Engine) -> np.ndarray:
     return np.where((s >= 0.0) & (s <= 1.0), np.sign(cross), 0.0)
 
 
-def run(
-    cfg: ParticlesConfig, out: Path, progress=None, overwrite: bool = False
-) -> tuple[Engine, dict[str, float]]:
-    """Run the scene for `cfg.duration` and write the run file `out`; returns the final engine and timing
-    (compile_s: compiling or loading the kernels, loop_s: inside the step loop) [s], with the run's
-    warnings under "warnings". A run that stops on an error is marked failed in its file (interrupted
-    on SIGINT), with the message."""
-    timing = {"compile_s": warmup(cfg.numerics.threads), "loop_s": 0.0}
-    eng = build(cfg)
-    writer = RunWriter.create(out, dump(cfg), "particles", overwrite=overwrite)
-    try:
-        warnings = _run(cfg, eng, writer, timing, progress)
-    except KeyboardInterrupt:
-        writer.discard()
-        writer.flush(state="interrupted", message="interrupted (a particles run cannot be resumed)")
-        raise
-    except RunFileError:
-        raise
-    except Exception as exc:
-        writer.discard()
-        writer.flush(state="failed", message=" ".join(str(exc).split()))
-        raise
-    timing["warnings"] = warnings  # type: ignore[assignment]
-    return eng, timing
+@dataclass
+class RunState:
+    """What a resume needs beyond the engine: the disks' sides of the walls at the start (N, W), the
+    last step of the run (-1: to be worked out from the duration), the warnings, whether it is done."""
+
+    sides0: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    end_step: int = -1
+    warnings: str = ""
+    done: bool = False
+
+    def to_tree(self) -> dict[str, Any]:
+        tree: dict[str, Any] = {"end_step": self.end_step, "warnings": self.warnings, "done": self.done}
+        if self.sides0.size:  # HDF5 cannot chunk an empty array: a scene without walls stores none
+            tree["sides0"] = self.sides0
+        return tree
+
+    @classmethod
+    def from_tree(cls, tree: dict[str, Any]) -> RunState:
+        w = tree.get("warnings", "")
+        return cls(
+            sides0=np.asarray(tree.get("sides0", np.zeros((0, 0))), dtype=np.float64),
+            end_step=int(tree.get("end_step", -1)),
+            warnings=w.decode() if isinstance(w, bytes) else str(w),
+            done=bool(tree.get("done", False)),
+        )
 
 
-def _run(cfg: ParticlesConfig, eng: Engine, writer: RunWriter, timing, progress) -> list[str]:
-    total = math.ceil(cfg.duration / eng.dt - 1e-9)
-    every = cfg.output.interval
-    last = wallclock.perf_counter()
-    warnings: list[str] = []
-    sides0 = wall_sides(eng)  # a particle whose centre changes side of a wall passed through it
+class ParticlesRun:
+    """The particles scene's program (`simshear.driver.Program`): build the engine, then one stage."""
 
-    def record() -> None:
-        p = eng.particles
-        writer.add_row(eng.step, eng.time, observe(eng))
-        fields = {
-            "position": p.pos,
-            "velocity": p.vel,
-            "rotation": p.rot,
-            "angular_velocity": p.omega,
-            "radius": p.radius,
-        }
-        walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
-        c = eng.contacts()
-        writer.add_frame(eng.step, eng.time, fields, {k: getattr(c, k) for k in CONTACT_FIELDS}, walls)
-        if not warnings and sides0.size:
+    timing_keys = ("run_s",)
+    preparation_key = "run_s"
+
+    def __init__(self, cfg: ParticlesConfig):
+        self.cfg = cfg
+        self.st = RunState()
+        self.driver: Driver | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.st.done
+
+    @property
+    def warnings(self) -> str:
+        return self.st.warnings
+
+    def warn(self, text: str) -> None:
+        self.st.warnings = f"{self.st.warnings}\n{text}" if self.st.warnings else text
+
+    def prepare(self, driver: Driver) -> Engine:
+        self.driver = driver
+        driver.warmup(self.cfg.numerics.threads)
+        eng = build(self.cfg)
+        self.st.sides0 = wall_sides(eng)  # a particle whose centre changes side of a wall passed through it
+        return eng
+
+    def stages(self, eng: Engine) -> list[RunStage]:
+        if self.st.end_step < 0:
+            self.st.end_step = eng.step + math.ceil((self.cfg.duration - eng.time) / eng.dt - 1e-9)
+        return [] if self.finished else [RunStage(self)]
+
+    def state_tree(self) -> dict[str, Any]:
+        return self.st.to_tree()
+
+    def load_state(self, tree: dict[str, Any]) -> None:
+        self.st = RunState.from_tree(tree)
+
+    def status(self) -> dict[str, Any]:
+        return {}
+
+    def numerics_changed(self) -> None:
+        self.st.end_step = -1  # the rest of the duration in steps of the new timestep
+
+
+class RunStage:
+    """The one stage (`simshear.driver.Stage`), on the clock of the steps: a record and a frame every
+    `output.interval` steps and at the last step."""
+
+    name = "run"
+    timing_key = "run_s"
+    tolerance = 0.0
+    checkpoint_at_begin = False
+
+    def __init__(self, run: ParticlesRun):
+        self.run = run
+        self.end = float(run.st.end_step)
+        every = Periodic(run.cfg.output.interval, start=0.0, label="")
+        self.operations = [Operation("record", AnyOf(every, At([self.end], fmt="")), self._record)]
+
+    def begin(self, driver: Driver, eng: Engine) -> None:
+        pass
+
+    def clock(self, eng: Engine) -> float:
+        return float(eng.step)
+
+    def step_toward(self, driver: Driver, eng: Engine, goal: float) -> None:
+        driver.advance(eng, int(goal) - eng.step)
+
+    def observe(self, eng: Engine) -> dict[str, Any]:
+        return observe(eng)
+
+    def check(self, eng: Engine, row: dict[str, Any]) -> None:
+        pass
+
+    def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
+        driver = self.run.driver
+        driver.write_row(eng, row)
+        driver.write_frame(eng)
+        sides0 = self.run.st.sides0
+        if not self.run.warnings and sides0.size:
             crossed = np.nonzero(np.any(sides0 * wall_sides(eng) < 0.0, axis=1))[0]
             if len(crossed):
                 k = int(eng.ids[crossed[0]])
                 more = f" (and {len(crossed) - 1} more)" if len(crossed) > 1 else ""
-                warnings.append(
+                self.run.warn(
                     f"disks[{k}]{more} passed through a wall by step {eng.step:,} (t = {eng.time:.4g} s) and "
                     "left the walls' domain: lower numerics.timestep_factor, raise material.wall_kn or "
                     "check gravity and velocities"
                 )
 
-    record()
-    done = 0
-    while done < total:
-        n = min(every, total - done)
-        t0 = wallclock.perf_counter()
-        eng.run(n)
-        timing["loop_s"] += wallclock.perf_counter() - t0
-        done += n
-        record()
-        if progress:
-            progress({"stage": "run", "step": done, "total": total})
-        if wallclock.perf_counter() - last > FLUSH_EVERY_S:
-            writer.flush(checkpoint={"engine": eng.checkpoint()})
-            last = wallclock.perf_counter()
-    writer.flush(
-        checkpoint={"engine": eng.checkpoint()},
-        state="complete",
-        attrs={"step": eng.step, "time": eng.time, **timing, "warnings": "\n".join(warnings)},
+    def finish(self) -> None:
+        self.run.st.done = True
+
+    def progress(self, eng: Engine, row: dict[str, Any]) -> dict[str, Any]:  # noqa: ARG002
+        return {"stage": "run", "step": eng.step, "total": int(self.end)}
+
+
+def plan(cfg: ParticlesConfig) -> ScenePlan:
+    """One stage of `duration`, a record and a frame every `output.interval` steps and at the end."""
+    return ScenePlan(
+        radius=np.array([d.radius for d in cfg.disks], dtype=np.float64),
+        fixed=np.array([d.fixed for d in cfg.disks], dtype=bool),
+        mass_radii=sorted({d.radius for d in cfg.disks}),
+        n_particles=len(cfg.disks),
+        stages=[{"name": "run", "time_s": cfg.duration, "bound": ""}],
+        records=0,
+        frames=0,
+        every_steps=cfg.output.interval,
+        keys={"records": "output.interval", "frames": "output.interval", "particles": "disks"},
     )
-    return warnings
+
+
+SCENE = Scene(
+    name="particles",
+    config=ParticlesConfig,
+    program=ParticlesRun,
+    plan=plan,
+    analysis=AnalysisFacts(),  # the walls are the user's; no circle, no shear: series.csv only
+    first_stage="the run",
+)

@@ -5,7 +5,8 @@ bottom ends, during shear), 3 top (servo-controlled vertically; moves horizontal
 walls are `walls.length` long; the bottom and top walls are centred on the specimen.
 
 Stages, each a loop of chunks of steps over the same engine (what happens inside one step is
-documented in `simshear.engine`):
+documented in `simshear.engine`; what happens between the chunks of the shear, in
+`simshear.driver`, which runs every scene):
 
 1. preparation and consolidation, by one of three methods (`specimen.preparation`):
    - `oedometric` (default): disks placed at random (seeded) at a reduced size in a tall frame and
@@ -34,36 +35,43 @@ documented in `simshear.engine`):
    ahead of the side walls before any dilation, (w - h) x side_wall_rate per second).
 
 Shear strain gamma = (x_top - x_top0) / h, the top wall's displacement over the current height;
-volumetric strain eps_v = (h0 - h) / h0, compression positive (soil mechanics).
+volumetric strain eps_v = (h0 - h) / h0, compression positive (soil mechanics). The nominal shear rate
+(`nominal_shear_rate`) is side_wall_rate, or top_velocity / h with a configured top velocity [1/s].
+
+Records (the series) every `output.series_interval` of shear strain from 0; frames every
+`output.frame_interval` and at each of `output.frame_strains` (within one step: each chunk of steps is
+sized from the strain per step of the last one); the first frame at the start of the shear. The
+preparation is never resumed; a checkpoint inside the shear continues bit for bit (`simshear run
+--resume`). `SimpleShear` is the library's handle on one test; `SCENE` its entry in
+`simshear.scenes.registry`.
 """
 
 from __future__ import annotations
 
 import math
-import signal
-import threading
-import time as wallclock
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from simshear import measure
-from simshear.config import SimpleShearConfig, densest_void_ratio, dump, loads
+from simshear.config import SimpleShearConfig, densest_void_ratio
 from simshear.core import ENERGY_GROWTH, OVERLAP, NumericalError
-from simshear.engine import Engine, warmup
-from simshear.errors import ConfigError, Interrupted, RunFileError
-from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, read_checkpoint, read_run
-from simshear.scenes import build_engine, in_config_terms
+from simshear.driver import AnyOf, At, Driver, Operation, Periodic, ProgressFn
+from simshear.engine import Engine
+from simshear.errors import ConfigError
+from simshear.io.hdf5 import CONTACT_FIELDS
+from simshear.scenes import build_engine
+from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
 from simshear.specimen import mix_radii, place_disks
 from simshear.state import Particles, Walls
 
 BOTTOM, LEFT, RIGHT, TOP = 0, 1, 2, 3
 INITIAL_SCALE = 0.6  # radii at placement, as a fraction of their final size (area fraction ~0.3)
 GRAVITY = 9.81  # m/s^2, of the 'deposition' preparation only
-PIECE_PARTICLE_STEPS = 20_000_000  # particle-steps per kernel call in the preparation (~1 s)
+#: cost of placing one disk at random [s] (measured 25 us, pure Python, once per preparation trial)
+PLACEMENT_COST_S = 25e-6
 
 
 # ---------------------------------------------------------------------------------------------
@@ -115,9 +123,6 @@ class SceneState:
     x_top0: float = math.nan  # top wall's x at the start of shear [m]
     gamma: float = 0.0
     gamma_per_step: float = 0.0  # shear strain per step over the last chunk
-    next_record: float = 0.0  # next gamma at which to record the series
-    next_frame: float = 0.0  # next gamma of a regular frame
-    frames_done: list[float] = field(default_factory=list)  # requested strains already written
     consolidation_void_ratio: float = math.nan
     elastic0: float = 0.0  # elastic energy at the start of shear [J/m]
     overlap_warned: bool = False
@@ -131,14 +136,11 @@ class SceneState:
     records: int = 0
 
     def to_tree(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["frames_done"] = np.array(self.frames_done, dtype=np.float64)
-        return d
+        return asdict(self)
 
     @classmethod
     def from_tree(cls, tree: dict[str, Any]) -> SceneState:
         d = dict(tree)
-        d["frames_done"] = [float(x) for x in np.atleast_1d(d.get("frames_done", []))]
         names = set(cls.__dataclass_fields__)
         return cls(**{k: (v.decode() if isinstance(v, bytes) else v) for k, v in d.items() if k in names})
 
@@ -151,18 +153,6 @@ def contact_dict(eng: Engine) -> dict[str, np.ndarray]:
     """The engine's contact list as a mapping of arrays (see `simshear.state.ContactList`)."""
     c = eng.contacts()
     return {name: getattr(c, name) for name in CONTACT_FIELDS}
-
-
-def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested groups read back from HDF5 -> the flat 'a/b' keys of `Engine.checkpoint`."""
-    out: dict[str, Any] = {}
-    for k, v in tree.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "/"))
-        else:
-            out[key] = np.asarray(v)
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -266,43 +256,64 @@ def boundary_strain_rate(walls: Walls) -> np.ndarray:
 # The run
 
 
-ProgressFn = Callable[[dict[str, Any]], None]
+def nominal_shear_rate(shear, h: float) -> float:
+    """The shear rate the top wall imposes [1/s]: `shear.side_wall_rate` when it follows the side walls,
+    else `shear.top_velocity` over the height h [m] (the one formula of the plan and the stepping)."""
+    if shear.top_motion == "follow_side_walls":
+        return shear.side_wall_rate
+    return shear.top_velocity / h
 
 
-class SimpleShear:
-    """Runs (or resumes) one simple-shear test and writes its run file."""
+class ShearTest:
+    """The simple-shear test's program (`simshear.driver.Program`): preparation with its friction trials
+    and consolidation (`prepare`), then the shear stage (`ShearStage`). The preparation's steps are
+    public (`grow`, `gas`, `settle`, `deposit`, `consolidate_once`) for studies of the specimen
+    (`scripts/preparation_study.py`); `driver` is the `Driver` that runs it (set by the driver)."""
 
-    def __init__(
-        self,
-        cfg: SimpleShearConfig,
-        out: Path,
-        progress: ProgressFn | None = None,
-        specimen: tuple[Engine, SceneState] | None = None,
-        overwrite: bool = False,
-    ):
+    timing_keys = ("prepare_s", "shear_s")
+    preparation_key = "prepare_s"
+
+    def __init__(self, cfg: SimpleShearConfig, specimen: tuple[Engine, SceneState] | None = None):
         """`specimen`: a consolidated engine and its scene state (from `prepare`) to shear instead of
-        preparing a new one, e.g. to shear one specimen at several settings (`simshear study`).
-        `overwrite`: replace an existing run file at `out` (kept until the first flush of data)."""
-        self._specimen = specimen
-        self._overwrite = overwrite
+        preparing a new one, e.g. to shear one specimen at several settings (`simshear study`)."""
         self.cfg = cfg
-        self.out = Path(out)
-        self.progress = progress or (lambda info: None)
         self.st = SceneState()
-        self.eng: Engine | None = None
-        self.writer: RunWriter | None = None
-        self._stop: str | None = None
-        # compile_s: compiling or loading kernels; loop_s: inside the step loop (prepare_s and shear_s
-        # split it by stage); bookkeeping_s: measurements, frames and file writes during the shear
-        self.timing = {
-            "compile_s": 0.0,
-            "loop_s": 0.0,
-            "prepare_s": 0.0,
-            "shear_s": 0.0,
-            "bookkeeping_s": 0.0,
-        }
-        self._last_flush = wallclock.perf_counter()
+        self.driver: Driver | None = None
+        self._specimen = specimen
         self._gas_state: dict[str, np.ndarray] | None = None  # the one-dimensional preparations' gas
+
+    # -- what the driver asks ------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.st.stage == "done"
+
+    @property
+    def warnings(self) -> str:
+        return self.st.warnings
+
+    def warn(self, text: str) -> None:
+        self.st.warn(text)
+
+    def stages(self, eng: Engine) -> list[ShearStage]:  # noqa: ARG002
+        return [] if self.finished else [ShearStage(self)]
+
+    def state_tree(self) -> dict[str, Any]:
+        return self.st.to_tree()
+
+    def load_state(self, tree: dict[str, Any]) -> None:
+        self.st = SceneState.from_tree(tree)
+
+    def status(self) -> dict[str, Any]:
+        st = self.st
+        return {
+            "shear_strain": st.gamma,
+            "stage": st.stage,
+            "consolidation_void_ratio": st.consolidation_void_ratio,
+            "preparation_friction": st.mu_prep,
+        }
+
+    def numerics_changed(self) -> None:
+        self.st.gamma_per_step = 0.0  # re-measured with the new timestep
 
     # -- engine construction ---------------------------------------------------------------------
     def _engine(self, particles: Particles, walls: Walls, friction: float) -> Engine:
@@ -320,16 +331,16 @@ class SimpleShear:
         rng = np.random.default_rng(self.cfg.seed)
         radius = mix_radii(sp.radii, sp.counts, rng)
         small = radius * INITIAL_SCALE
-        pos = place_disks(small, (0.0, 0.0, sp.width, h), rng, check=self._check_stop)
+        pos = place_disks(small, (0.0, 0.0, sp.width, h), rng, check=self.driver.check_stop)
         particles = Particles.from_disks(pos, radius, self.cfg.material.density)
         return particles, device_walls(sp.width, self.cfg.walls.length, h)
 
-    def _grown(self, h: float, friction: float) -> Engine:
+    def grow(self, h: float, friction: float) -> Engine:
         """Disks placed small in a frame of height h [m] and grown to full size at `friction`, walls fixed
         (40 increments, each followed by relaxation)."""
         particles, walls = self._fresh_specimen(h)
         # compile (or load from cache) before the first engine, so that compiling is not counted as running
-        self.timing["compile_s"] += warmup(self.cfg.numerics.threads)
+        self.driver.warmup(self.cfg.numerics.threads)
         eng = self._engine(particles, walls, friction=friction)
         full = eng.particles.radius.copy()  # internal (reordered) particle order
         eng.set_radii(full * INITIAL_SCALE)  # placed small (masses and timestep are of the full disks)
@@ -337,20 +348,20 @@ class SimpleShear:
         relax = max(20, int(0.002 / eng.dt))
         for s in np.linspace(INITIAL_SCALE, 1.0, n_inc + 1)[1:]:
             eng.set_radii(full * s)
-            self._advance(eng, relax)
-        self._advance(eng, 5 * relax)
+            self.driver.advance(eng, relax)
+        self.driver.advance(eng, 5 * relax)
         return eng
 
-    def _gas(self) -> Engine:
+    def gas(self) -> Engine:
         """A fresh copy of the loose gas the one-dimensional preparations start from: frictionless growth
         in the tall frame (area fraction `specimen.gas_area_fraction`, well below jamming, so no contact
         network spans it). Made once per run and copied for every trial of the friction bracketing, so
         that the trials differ only in the compaction friction."""
         if self._gas_state is None:
-            self._gas_state = self._grown(self.cfg.specimen.gas_height, 0.0).checkpoint()
+            self._gas_state = self.grow(self.cfg.specimen.gas_height, 0.0).checkpoint()
         return Engine.from_checkpoint(self._gas_state)
 
-    def _settle(self, eng: Engine, friction: float, label: str, vmax: float | None = None) -> Engine:
+    def settle(self, eng: Engine, friction: float, label: str, vmax: float | None = None) -> Engine:
         """Top wall on the servo at the consolidation stress (speed limit `vmax` [m/s], default
         `servo.max_velocity`), interparticle friction `friction`, until the stress is within
         `stress_tolerance` and the unbalanced force ratio below its bound for three checks in a row
@@ -364,11 +375,13 @@ class SimpleShear:
         t_end = eng.time + cfg.consolidation.max_time
         settled = 0
         while True:
-            self._advance(eng, chunk)
+            self.driver.advance(eng, chunk)
             sigma = eng.walls.force[TOP, 1] / cfg.specimen.width
             err = abs(sigma - cfg.consolidation.normal_stress) / cfg.consolidation.normal_stress
             ubf = unbalanced_ratio(eng, contact_dict(eng))
-            self.progress({"stage": f"{label} (trial {self.st.trial + 1})", "stress": sigma, "ubf": ubf})
+            self.driver.progress(
+                {"stage": f"{label} (trial {self.st.trial + 1})", "stress": sigma, "ubf": ubf}
+            )
             ok = err < cfg.consolidation.stress_tolerance and ubf < cfg.consolidation.unbalanced_force_ratio
             settled = settled + 1 if ok else 0
             if settled >= 3:
@@ -385,7 +398,7 @@ class SimpleShear:
                     )
                 )
 
-    def _deposit(self, eng: Engine, friction: float) -> Engine:
+    def deposit(self, eng: Engine, friction: float) -> Engine:
         """Let the gas settle under gravity (9.81 m/s^2, -y) onto the bottom wall at `friction` until the
         unbalanced force ratio stays below 10 x its consolidation bound (a deposit at rest, for a few
         kPa of self-weight), then switch gravity off and bring the top wall down to the top of the
@@ -396,12 +409,12 @@ class SimpleShear:
         chunk = max(50, int(0.002 / eng.dt))
         t_end = eng.time + cfg.consolidation.max_time
         # free fall over the gas height takes sqrt(2 h / g); no check can pass before the disks land
-        self._advance(eng, int(math.sqrt(2.0 * cfg.specimen.gas_height / GRAVITY) / eng.dt))
+        self.driver.advance(eng, int(math.sqrt(2.0 * cfg.specimen.gas_height / GRAVITY) / eng.dt))
         settled = 0
         while settled < 3:
-            self._advance(eng, chunk)
+            self.driver.advance(eng, chunk)
             ubf = unbalanced_ratio(eng, contact_dict(eng))
-            self.progress({"stage": f"deposition (trial {self.st.trial + 1})", "ubf": ubf})
+            self.driver.progress({"stage": f"deposition (trial {self.st.trial + 1})", "ubf": ubf})
             settled = settled + 1 if ubf < 10.0 * cfg.consolidation.unbalanced_force_ratio else 0
             if eng.time > t_end:
                 raise ConfigError(
@@ -414,29 +427,31 @@ class SimpleShear:
         eng.translate_wall(TOP, (0.0, top - height(eng.walls)))
         return eng
 
-    def _consolidate_once(self, mu: float) -> Engine:
+    def consolidate_once(self, mu: float) -> Engine:
         """One trial of stage 1 at preparation (compaction) friction mu: make the specimen as
         `specimen.preparation` says, then consolidate it at `consolidation.friction`."""
         cfg = self.cfg
         method = cfg.specimen.preparation
         if method == "radius_expansion":
-            eng = self._grown(cfg.specimen.height, mu)
+            eng = self.grow(cfg.specimen.height, mu)
         else:
-            eng = self._gas()
+            eng = self.gas()
             if method == "deposition":
-                self._deposit(eng, mu)
+                self.deposit(eng, mu)
             # one-dimensional compression: 0.02, 0.05 and 0.2 m/s gave the same K0, fabric and void ratio
             # within the seed-to-seed scatter (README), so the default is the fastest of them
-            self._settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
-        return self._settle(eng, cfg.consolidation.friction, "consolidation")
+            self.settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
+        return self.settle(eng, cfg.consolidation.friction, "consolidation")
 
-    def prepare(self) -> Engine:
+    def prepare(self, driver: Driver | None = None) -> Engine:
         """Stage 1: find the preparation friction that meets the void ratio; return the consolidated engine.
 
         The void ratio after consolidation grows with the preparation friction (friction jams the packing
         earlier, looser). Trials start frictionless (the densest); the friction is then doubled from 0.1
         until the target is bracketed, then chosen inside the bracket by `_next_friction`. The search
         stops at the first trial within the tolerance."""
+        if driver is not None:
+            self.driver = driver
         if self._specimen is not None:
             eng, self.st = self._specimen
             return eng
@@ -452,7 +467,7 @@ class SimpleShear:
             st.trial = trial
             st.mu_prep = mu
             try:
-                eng = self._consolidate_once(mu)
+                eng = self.consolidate_once(mu)
             except NumericalError as exc:
                 # the overlap the consolidation stress itself makes, F / kn ~ 2 r sigma / kn over r
                 # (0.5% at 130 kPa on 5e7 N/m): far below the limit, an overlap in the densest
@@ -502,7 +517,8 @@ class SimpleShear:
         )
 
     # -- stage 2 -------------------------------------------------------------------------------
-    def _start_shear(self, eng: Engine) -> None:
+    def start_shear(self, eng: Engine) -> None:
+        """Stage 2 begins: shearing friction, side walls rotating, the top wall on the servo and moving."""
         cfg = self.cfg
         sh = cfg.shear
         st = self.st
@@ -529,68 +545,11 @@ class SimpleShear:
         else:
             w.vel[TOP, 0] = sh.top_velocity
 
-    def _gamma(self, eng: Engine) -> float:
+    def gamma(self, eng: Engine) -> float:
+        """Shear strain: the top wall's displacement since the start of the shear over the height [-]."""
         return (float(eng.walls.p0[TOP, 0]) - self.st.x_top0) / height(eng.walls)
 
-    def _gamma_rate(self, eng: Engine) -> float:
-        sh = self.cfg.shear
-        if sh.top_motion == "follow_side_walls":
-            return sh.side_wall_rate
-        return sh.top_velocity / height(eng.walls)
-
-    def _shear(self, eng: Engine) -> None:
-        cfg = self.cfg
-        st = self.st
-        out = cfg.output
-        target = cfg.shear.target_shear_strain
-        requested = sorted(set(out.frame_strains))
-        tol = 1e-9
-        while st.stage == "shear":
-            if self._stop:  # a signal arrived: the state is complete here, checkpoint it and stop
-                raise Interrupted(self._stop)
-            # The loop's decisions depend only on the engine state, so a run resumed from a checkpoint
-            # taken anywhere in it repeats exactly the chunks of a run that was never interrupted.
-            st.gamma = self._gamma(eng)
-            pending = [s for s in requested if s not in st.frames_done]
-            goal = min([st.next_record, st.next_frame, target, *pending])
-            if st.gamma + tol < goal:
-                # strain per step as measured over the last chunk (the nominal rate ignores the change of
-                # height), so that each event is reached within about one step
-                per_step = st.gamma_per_step if st.gamma_per_step > 0 else self._gamma_rate(eng) * eng.dt
-                steps = max(1, math.ceil((goal - st.gamma) / per_step - 1e-6))
-                g0, s0 = st.gamma, eng.step
-                self._advance(eng, steps)
-                st.gamma_per_step = (self._gamma(eng) - g0) / (eng.step - s0)
-                continue
-            t0 = wallclock.perf_counter()
-            row = observe(eng, cfg, st)
-            self._check(eng, row)
-            if st.gamma + tol >= st.next_record:
-                self.writer.add_row(eng.step, eng.time, row)
-                st.records += 1
-                st.next_record += out.series_interval
-            hits = [s for s in pending if st.gamma + tol >= s]
-            if hits or st.gamma + tol >= st.next_frame:
-                label = ",".join(f"gamma={s:g}" for s in hits) or "regular"
-                self._frame(eng, label)
-                st.frames_done.extend(hits)
-                if st.gamma + tol >= st.next_frame:
-                    st.next_frame += out.frame_interval
-            if st.gamma + tol >= target:
-                st.stage = "done"
-            self.timing["bookkeeping_s"] += wallclock.perf_counter() - t0
-            self.progress(
-                {
-                    "stage": "shear",
-                    "gamma": st.gamma,
-                    "target": target,
-                    "stress_ratio": _ratio(row["stress"]),
-                    "step": eng.step,
-                }
-            )
-            self._maybe_checkpoint(eng, force=st.stage == "done")
-
-    def _check(self, eng: Engine, row: dict[str, Any]) -> None:
+    def check_record(self, eng: Engine, row: dict[str, Any]) -> None:
         """Cheap health checks at every record (the kernel checks non-finite values and overlaps itself).
 
         Energy growing without a source: every joule the integration creates by itself shows up as the
@@ -615,209 +574,139 @@ class SimpleShear:
                 "raise material.kn or lower the stress"
             )
 
-    # -- bookkeeping ---------------------------------------------------------------------------
-    def _advance(self, eng: Engine, steps: int) -> None:
-        t0 = wallclock.perf_counter()
-        if self.st.stage == "shear":  # the shear loop stops between its own chunks (resumable)
-            eng.run(steps)
-        else:
-            # the preparation is never resumed: stop within about a second of a signal, however large
-            # the specimen (pieces of at most PIECE_PARTICLE_STEPS; splitting a call changes nothing)
-            piece = max(1, PIECE_PARTICLE_STEPS // eng.particles.n)
-            left = steps
-            while left > 0:
-                k = min(piece, left)
-                eng.run(k)
-                left -= k
-                if left:
-                    self._check_stop()
-        dt = wallclock.perf_counter() - t0
-        self.timing["loop_s"] += dt
-        self.timing["shear_s" if self.st.stage == "shear" else "prepare_s"] += dt
-        if self.st.stage != "shear":
-            self._check_stop()
 
-    def _check_stop(self) -> None:
-        """Raise Interrupted if a signal arrived (outside the shear loop, which checkpoints first)."""
-        if self._stop:
-            raise Interrupted(self._stop)
+class ShearStage:
+    """Stage 2 (`simshear.driver.Stage`), on the clock of the shear strain: records every
+    `output.series_interval`, frames every `output.frame_interval` and at `output.frame_strains`, to
+    `shear.target_shear_strain`."""
 
-    def _frame(self, eng: Engine, label: str) -> None:
-        p = eng.particles
-        c = contact_dict(eng)
-        particles = {
-            "position": p.pos,
-            "velocity": p.vel,
-            "rotation": p.rot,
-            "angular_velocity": p.omega,
-            "radius": p.radius,
-        }
-        walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1)
-        self.writer.add_frame(
-            eng.step, eng.time, particles, c, walls, label=label, shear_strain=self.st.gamma
-        )
+    name = "shear"
+    timing_key = "shear_s"
+    tolerance = 1e-9
+    checkpoint_at_begin = True  # the start of the shear is the run file's first data
 
-    def _checkpoint_tree(self, eng: Engine) -> dict[str, Any]:
-        # the digest ties the checkpoint to the config it was made with (a resume refuses a mismatch)
+    def __init__(self, test: ShearTest):
+        out = test.cfg.output
+        self.test = test
+        self.end = test.cfg.shear.target_shear_strain
+        self.requested = At(out.frame_strains, fmt="gamma={:g}")
+        self.regular = Periodic(out.frame_interval, start=0.0)
+        self.operations = [
+            Operation("record", Periodic(out.series_interval, start=0.0), self._record),
+            Operation("frame", AnyOf(self.requested, self.regular), self._frame),
+        ]
+
+    def begin(self, driver: Driver, eng: Engine) -> None:
+        self.test.start_shear(eng)
+        at_zero = self.requested.mark_done(0.0)
+        driver.write_frame(eng, "gamma=0" if at_zero else "start of shear", shear_strain=self.test.st.gamma)
+        self.regular.next = self.test.cfg.output.frame_interval
+
+    def clock(self, eng: Engine) -> float:
+        st = self.test.st
+        st.gamma = self.test.gamma(eng)
+        return st.gamma
+
+    def step_toward(self, driver: Driver, eng: Engine, goal: float) -> None:
+        # strain per step as measured over the last chunk (the nominal rate ignores the change of
+        # height), so that each event is reached within about one step
+        st = self.test.st
+        per_step = st.gamma_per_step
+        if not per_step > 0:
+            per_step = nominal_shear_rate(self.test.cfg.shear, height(eng.walls)) * eng.dt
+        steps = max(1, math.ceil((goal - st.gamma) / per_step - 1e-6))
+        g0, s0 = st.gamma, eng.step
+        driver.advance(eng, steps)
+        st.gamma_per_step = (self.test.gamma(eng) - g0) / (eng.step - s0)
+
+    def observe(self, eng: Engine) -> dict[str, Any]:
+        return observe(eng, self.test.cfg, self.test.st)
+
+    def check(self, eng: Engine, row: dict[str, Any]) -> None:
+        self.test.check_record(eng, row)
+
+    def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
+        self.test.driver.write_row(eng, row)
+        self.test.st.records += 1
+
+    def _frame(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
+        self.test.driver.write_frame(eng, ",".join(labels), shear_strain=self.test.st.gamma)
+
+    def finish(self) -> None:
+        self.test.st.stage = "done"
+
+    def progress(self, eng: Engine, row: dict[str, Any]) -> dict[str, Any]:
+        st = self.test.st
         return {
-            "engine": eng.checkpoint(),
-            "scene": self.st.to_tree(),
-            "timing": dict(self.timing),
-            "config_sha256": config_digest(dump(self.cfg)),
-        }
-
-    def _maybe_checkpoint(self, eng: Engine, force: bool = False) -> None:
-        now = wallclock.perf_counter()
-        if force or now - self._last_flush >= self.cfg.output.checkpoint_interval:
-            t0 = now
-            state = "complete" if self.st.stage == "done" else "running"
-            self.writer.flush(
-                checkpoint=self._checkpoint_tree(eng), state=state, attrs=self._status_attrs(eng)
-            )
-            self._last_flush = wallclock.perf_counter()
-            self.timing["bookkeeping_s"] += self._last_flush - t0
-
-    def _status_attrs(self, eng: Engine) -> dict[str, Any]:
-        return {
+            "stage": "shear",
+            "gamma": st.gamma,
+            "target": self.end,
+            "stress_ratio": _ratio(row["stress"]),
             "step": eng.step,
-            "time": eng.time,
-            "shear_strain": self.st.gamma,
-            "stage": self.st.stage,
-            "consolidation_void_ratio": self.st.consolidation_void_ratio,
-            "preparation_friction": self.st.mu_prep,
-            "timestep": eng.dt,
-            "warnings": self.st.warnings,
-            **{k: v for k, v in self.timing.items()},
         }
 
-    def _on_signal(self, signum, frame) -> None:  # noqa: ARG002
-        self._stop = "interrupted by " + signal.Signals(signum).name
 
-    # -- entry points --------------------------------------------------------------------------
+class SimpleShear:
+    """One simple-shear test of a config and its run file `out`: the `ShearTest` program run by a
+    `simshear.driver.Driver` (SIGINT/SIGTERM, checkpoints, failure marking). `specimen`: a consolidated
+    engine and scene state to shear (see `ShearTest`); `overwrite`: replace an existing run file (kept
+    until the first flush of data)."""
+
+    def __init__(
+        self,
+        cfg: SimpleShearConfig,
+        out: Path | str,
+        progress: ProgressFn | None = None,
+        specimen: tuple[Engine, SceneState] | None = None,
+        overwrite: bool = False,
+    ):
+        self.test = ShearTest(cfg, specimen)
+        self.driver = Driver(SCENE, self.test, cfg, Path(out), progress, overwrite)
+
+    @property
+    def cfg(self) -> SimpleShearConfig:
+        return self.test.cfg
+
+    @property
+    def st(self) -> SceneState:
+        return self.test.st
+
+    @property
+    def eng(self) -> Engine | None:
+        return self.driver.eng
+
+    @property
+    def timing(self) -> dict[str, float]:
+        return self.driver.timing
+
+    def prepare(self) -> Engine:
+        """Stage 1 alone (no run file): the consolidated engine."""
+        return self.test.prepare(self.driver)
+
     def run(self) -> SceneState:
         """Fresh run: prepare and consolidate, shear to the target, write everything."""
-        self.writer = RunWriter.create(self.out, dump(self.cfg), "simple_shear", overwrite=self._overwrite)
-        return self._guarded(self._fresh)
+        self.driver.run()
+        return self.st
 
-    def _fresh(self) -> None:
-        eng = self.prepare()
-        self.eng = eng
-        self._start_shear(eng)
-        at_zero = [s for s in self.cfg.output.frame_strains if s == 0.0]
-        self._frame(eng, "gamma=0" if at_zero else "start of shear")
-        self.st.frames_done.extend(at_zero)
-        self.st.next_frame = self.cfg.output.frame_interval
-        self._maybe_checkpoint(eng, force=True)
-        self._shear(eng)
+    def request_stop(self, reason: str) -> None:
+        """Stop as SIGINT does: at the next record in the shear (with a checkpoint), soon before it."""
+        self.driver.request_stop(reason)
 
     @classmethod
     def resume(
         cls, out: Path, progress: ProgressFn | None = None, overrides: list[str] | None = None
     ) -> SimpleShear:
-        """Reopen an interrupted or failed run at its last checkpoint.
-
-        `overrides` may change only `numerics.*` (e.g. a smaller timestep factor after a blow-up); the
-        physics of the run stays as configured."""
-        overrides = list(overrides or [])
-        bad = [o for o in overrides if not o.startswith("numerics.")]
-        if bad:
-            raise ConfigError(
-                f"--set {bad[0]}: a resumed run keeps its physics; only numerics.* keys "
-                "(timestep_factor, timestep, threads, max_overlap_ratio) may change"
-            )
-        run = read_run(out)
-        if run.status.get("state") == "complete":
-            raise ConfigError(f"{out}: the run is complete; there is nothing to resume")
-        tree = read_checkpoint(out)
-        if "engine" not in tree:
-            raise ConfigError(
-                f"{out}: has no checkpoint to resume from (it stopped before the shear stage); run again"
-            )
-        stored = tree.get("config_sha256")
-        if stored is not None and str(stored) != config_digest(run.config_yaml):
-            raise RunFileError(
-                f"{out}: /parameters/config_yaml is not the config its checkpoint was made with (SHA-256 "
-                "differs): the file was edited; refusing to resume it"
-            )
-        cfg = loads(run.config_yaml, overrides)
-        sim = cls(cfg, out, progress)
-        sim.st = SceneState.from_tree(tree["scene"])
-        sim.timing.update({k: float(v) for k, v in tree.get("timing", {}).items()})
-        eng = Engine.from_checkpoint(_flatten(tree["engine"]))
-        if overrides:
-            eng.set_timestep(cfg.numerics.timestep, cfg.numerics.timestep_factor)
-            eng.threads = cfg.numerics.threads
-            eng.overlap_limit = cfg.numerics.max_overlap_ratio
-            sim.st.gamma_per_step = 0.0  # re-measured with the new timestep
-        sim.eng = eng
-        sim.writer = RunWriter.reopen(out)
-        if overrides:  # the file records the config it now runs with
-            sim.writer.set_config(dump(cfg))
-            sim.st.warn(f"resumed at step {eng.step:,} with " + ", ".join(f"--set {o}" for o in overrides))
+        """Reopen an interrupted or failed run at its last checkpoint (`simshear.driver.Driver.resume`:
+        `overrides` may change only `numerics.*`); then `continue_run`."""
+        sim = cls.__new__(cls)
+        sim.driver = Driver.resume(out, progress, overrides)
+        sim.test = sim.driver.program
         return sim
 
     def continue_run(self) -> SceneState:
         """Shear on from the checkpoint to the target strain."""
-        return self._guarded(lambda: self._shear(self.eng))
-
-    def _guarded(self, body: Callable[[], None]) -> SceneState:
-        """Run `body` with SIGINT/SIGTERM caught; on interrupt or numerical failure mark the file."""
-        with _signals(self._on_signal):
-            try:
-                body()
-            except Interrupted:
-                self._interrupted()
-                raise
-            except RunFileError:  # the file itself cannot be written: nothing more to write into it
-                raise
-            except NumericalError as exc:
-                self._failed(exc, resumable=self.eng is not None and self.st.stage == "shear")
-                raise
-            except Exception as exc:  # a refusal in the preparation (ConfigError) or any other stop
-                self._failed(exc, resumable=False)
-                raise
+        self.driver.continue_run()
         return self.st
-
-    def _failed(self, exc: Exception, resumable: bool) -> None:
-        """Keep the last good checkpoint (drop what came after it) and say why the run stopped."""
-        if self.writer is None:
-            return
-        self.writer.discard()
-        hint = (
-            f"; resume from the last checkpoint with: simshear run --resume {self.out} "
-            "--set numerics.timestep_factor=<smaller>"
-            if resumable
-            else ""
-        )
-        text = in_config_terms(str(exc)).removeprefix("invalid config:").strip()
-        msg = " ".join(line.strip() for line in text.splitlines()) + hint
-        self.writer.flush(state="failed", message=msg)
-        if self.writer.kept_old:
-            kept = f" ({self.out}: the run it was to replace is kept as it was)"
-            if isinstance(exc, ConfigError):
-                exc.problems[-1] += kept
-                exc.args = (str(exc.args[0]) + kept,)
-            else:
-                exc.args = (str(exc) + kept,)
-        elif isinstance(exc, NumericalError):
-            exc.args = (msg,)
-
-    def _interrupted(self) -> None:
-        """Checkpoint where the signal stopped the loop (between two chunks) and mark the file."""
-        if self.writer is None:
-            return
-        msg = self._stop or "interrupted"
-        if self.eng is not None and self.st.stage == "shear":
-            self.writer.flush(
-                checkpoint=self._checkpoint_tree(self.eng),
-                state="interrupted",
-                message=msg,
-                attrs=self._status_attrs(self.eng),
-            )
-        else:
-            self.writer.flush(state="interrupted", message=msg + " before the shear stage; nothing to resume")
-        if self.writer.kept_old:
-            self._stop = msg + f" ({self.out}: the run it was to replace is kept as it was)"
 
 
 def _next_friction(
@@ -853,23 +742,94 @@ def _ratio(sigma: np.ndarray) -> float:
     return q / p if p > 0 else math.nan
 
 
-class _signals:
-    """Route SIGINT and SIGTERM to a handler for the duration of a block."""
+# ---------------------------------------------------------------------------------------------
+# What a config will do, and the scene's entry in the registry
 
-    def __init__(self, handler):
-        self.handler = handler
-        self.saved: dict[int, Any] = {}
 
-    def __enter__(self):
-        # only the main thread may install handlers; a run in a worker thread (a dask worker runs its
-        # tasks in threads) is stopped by its worker process instead
-        if threading.current_thread() is not threading.main_thread():
-            return self
-        for s in (signal.SIGINT, signal.SIGTERM):
-            self.saved[s] = signal.signal(s, self.handler)
-        return self
+def plan(cfg: SimpleShearConfig) -> ScenePlan:
+    """The stages, records and frames of a config (every preparation trial may run to
+    consolidation.max_time; the shear lasts target_shear_strain over the nominal rate)."""
+    sh = cfg.shear
+    sp = cfg.specimen
+    h = sp.height
+    rate = nominal_shear_rate(sh, h)
+    t_shear = sh.target_shear_strain / rate
+    t_prep = cfg.consolidation.max_time
+    out = cfg.output
+    notes = [f"specimen height for e = {sp.void_ratio}: {h:.5g} m", f"nominal shear rate {rate:.4g} 1/s"]
+    if sh.top_motion == "configured" and not math.isclose(
+        sh.top_velocity, sh.side_wall_rate * h, rel_tol=0.02
+    ):
+        notes.append(
+            f"top_velocity {sh.top_velocity:g} m/s differs from side_wall_rate x height "
+            f"{sh.side_wall_rate * h:.4g} m/s: the top wall's ends drift along the side walls"
+        )
+    return ScenePlan(
+        radius=np.asarray(sp.radii, dtype=np.float64),
+        mass_radii=list(sp.radii),
+        n_particles=sp.n_particles,
+        stages=[
+            {"name": "preparation and consolidation", "time_s": t_prep, "bound": "at most"},
+            {"name": "shear", "time_s": t_shear, "bound": "about"},
+        ],
+        records=math.floor(sh.target_shear_strain / out.series_interval + 1e-9) + 1,
+        frames=math.floor(sh.target_shear_strain / out.frame_interval + 1e-9)
+        + 1
+        + len(set(out.frame_strains)),
+        keys={
+            "records": "output.series_interval",
+            "frames": "output.frame_interval",
+            "particles": "specimen.counts",
+        },
+        notes=notes,
+        repeats=sp.max_preparation_trials - 1,
+        extra_wall_s=sp.max_preparation_trials * sp.n_particles * PLACEMENT_COST_S,
+    )
 
-    def __exit__(self, *exc):
-        for s, h in self.saved.items():
-            signal.signal(s, h)
-        return False
+
+def _triggers(tree: dict[str, Any]) -> dict[str, Any]:
+    """The triggers' state of a checkpoint; one written before the driver kept them in the scene's
+    state (next_record, next_frame, frames_done)."""
+    if "triggers" in tree:
+        return tree["triggers"]
+    s = tree.get("scene", {})
+    done = np.atleast_1d(s.get("frames_done", np.zeros(0)))
+    return {
+        "record": {"next": s.get("next_record", 0.0)},
+        "frame": {"0": {"done": done}, "1": {"next": s.get("next_frame", 0.0)}},
+    }
+
+
+def _summary(driver: Driver) -> tuple[dict[str, str], list[str]]:
+    st = driver.program.st
+    return {"gamma": f"{st.gamma:.4f}", "e_consolidated": f"{st.consolidation_void_ratio:.4f}"}, []
+
+
+SCENE = Scene(
+    name="simple_shear",
+    config=SimpleShearConfig,
+    program=ShearTest,
+    plan=plan,
+    analysis=AnalysisFacts(
+        walls=(Wall(BOTTOM, "bottom"), Wall(LEFT, "left"), Wall(RIGHT, "right"), Wall(TOP, "top")),
+        circle=True,
+        shear=True,
+        figures=(
+            "fig04_stress_strain",
+            "fig05_principal_directions",
+            "fig07_rose_normals",
+            "fig08_rose_normal_forces",
+            "fig09_rose_tangential_forces",
+            "fig10_anisotropy",
+            "fig11_directions",
+            "fig12_stress_fabric",
+            "fig13_stress_dilatancy",
+            "fig13b_dilatancy_error_vs_M",
+            "specimen",
+        ),
+    ),
+    first_stage="the shear stage",
+    triggers=_triggers,
+    summary=_summary,
+    study=True,
+)

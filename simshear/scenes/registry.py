@@ -1,0 +1,216 @@
+"""The scenes simshear can run, and what each one tells the rest of the program about itself.
+
+A scene is its config model (a member of the union `simshear.config.Config`, tagged by `scene`) plus
+one module in `simshear/scenes/` that defines `SCENE = Scene(...)`: how a run of it is prepared and
+staged (its *program*, driven by `simshear.driver.Driver`), what a config of it will do (`plan`, for
+`simshear validate` and the budget checks), and what its analysis may use (`AnalysisFacts`: its walls
+with their indices and names, whether it has a measurement circle, which figures apply). The runner,
+the planner, the study and the command line's `run` and `run --resume` look a scene up here by its
+name (`get`, `for_config`); none of them names a scene.
+
+Adding a scene (e.g. a biaxial test between four walls with servo-controlled lateral walls, or a
+Lees-Edwards periodic shear cell), step by step:
+
+1. Its config model, in `simshear/config.py`: a `Strict` model with `scene: Literal["biaxial"]`, a
+   `name`, its sections (reuse `Material`, `Numerics`, `Servo`, ...) and an `output` section with at
+   least `checkpoint_interval` [s of wall time] (the driver flushes by it); add the model to the union
+   `Config` (the list of scene names and the error messages follow from the union).
+2. Its module, `simshear/scenes/biaxial.py` (found here by its `SCENE`, nothing to import or list):
+   - a program class (`simshear.driver.Program`): `prepare(driver)` builds the engine (with
+     `simshear.scenes.build_engine`) and runs what is never resumed (specimen generation,
+     consolidation), advancing through `driver.advance`; `stages(eng)` returns the resumable stages
+     still to run; `state_tree()` / `load_state(tree)` hold its own checkpointed values (plain scalars
+     and arrays); `status()` its attributes of `/simshear/status`; `warn(text)` and `warnings`;
+     `finished`; `timing_keys` and `preparation_key` (its entries of the run's timing);
+     `numerics_changed()` (a resume with `--set numerics.*`);
+   - each stage (`simshear.driver.Stage`): a clock (strain, steps or time) and its end, how to step
+     toward a goal on it, `observe` (one record, SI units; region measurements from
+     `simshear.measure`), `check` (health checks), and its operations: the driver's triggers
+     (`Periodic`, `At`, `AnyOf`) with actions such as `driver.write_row` and `driver.write_frame`;
+   - change the engine only through its public calls (`simshear.engine`, "what scenes may change":
+     walls by `translate_wall` or their velocity and servo arrays, radii by `set_radii`, the energy
+     budget by `reset_energy`); import nothing from `simshear.analysis`;
+   - `plan(cfg) -> ScenePlan` (particles, radii, stages with their simulated time and steps, records
+     and frames at most, the config keys that set them);
+   - `SCENE = Scene(name="biaxial", config=BiaxialConfig, program=BiaxialTest, plan=plan,
+     analysis=AnalysisFacts(walls=(Wall(0, "bottom"), Wall(1, "left"), Wall(2, "right"), Wall(3, "top")),
+     circle=True, figures=(...)), first_stage="the compression stage")`.
+3. Its tests, `tests/test_biaxial.py`: a tiny seeded config run end to end (`simshear.runner.run_config`),
+   a record's physics against a closed form or a conservation law, and an interrupted run resumed
+   (`Driver.request_stop`, then `runner.resume`) bit for bit equal to an uninterrupted one
+   (`tests/test_registry.py` does all of it for a toy scene defined in the test file).
+
+Nothing else changes: `simshear run`, `run --resume`, `validate`, the sweep and the analysis's scene
+knowledge (`simshear.analysis.spec.analysis_spec(scene)`, from `AnalysisFacts`) find the scene here.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from simshear.errors import RunFileError
+
+__all__ = [
+    "AnalysisFacts",
+    "Scene",
+    "ScenePlan",
+    "Wall",
+    "for_config",
+    "get",
+    "names",
+    "register",
+    "unregister",
+]
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall of a scene: its row in the run file's wall arrays (`wall_force` (T, W, 2), the frames'
+    endpoints (F, W, 2, 2)) and its name."""
+
+    index: int
+    name: str
+
+
+@dataclass(frozen=True)
+class AnalysisFacts:
+    """What the analysis of a run of the scene may use (plain data; the analysis reads it through
+    `simshear.analysis.spec.analysis_spec`).
+
+    walls: the scene's own walls, named (empty when the walls are the user's, as in `particles`);
+    circle: a measurement circle exists (`measurement.circle_radius` [m] at the specimen's centre);
+    shear: the run records a shear test's series (shear strain, stress, strain rate, fabric) that the
+    paper's analysis (q/p, fabric, dilatancy) needs; figures: the stems of the figures that apply."""
+
+    walls: tuple[Wall, ...] = ()
+    circle: bool = False
+    shear: bool = False
+    figures: tuple[str, ...] = ()
+
+    def wall(self, name: str) -> int:
+        """The index of the wall `name`; KeyError naming the walls there are."""
+        for w in self.walls:
+            if w.name == name:
+                return w.index
+        raise KeyError(f"no wall {name!r}; walls: {', '.join(w.name for w in self.walls) or 'none'}")
+
+
+@dataclass
+class ScenePlan:
+    """What a config of the scene will do, worked out from the config alone (`simshear.plan`).
+
+    radius (N,) [m] of the disks whose masses set the stability limit, with `fixed` (N,) bool (None: all
+    free); mass_radii: the radii [m] whose masses are printed; n_particles; stages: dicts of name,
+    time_s [s] (simulated) and bound ("at most", "about" or ""; `simshear.plan` adds the steps); records
+    and frames: at most, with the config keys that set them (`keys`: "records", "frames",
+    "particles"), or `every_steps` > 0: a record and a frame every this many steps of the one stage
+    (counted by `simshear.plan` from the timestep); repeats: how many more times the first stage may
+    run (preparation trials); extra_wall_s [s]: pure-Python work (e.g. placing disks)."""
+
+    radius: np.ndarray
+    mass_radii: list[float]
+    n_particles: int
+    stages: list[dict[str, Any]]
+    records: int
+    frames: int
+    keys: dict[str, str]
+    every_steps: int = 0
+    fixed: np.ndarray | None = None
+    notes: list[str] = field(default_factory=list)
+    repeats: int = 0
+    extra_wall_s: float = 0.0
+
+
+def _stored_triggers(tree: dict[str, Any]) -> dict[str, Any]:
+    """The triggers' state of a checkpoint (the stage's next points)."""
+    return tree.get("triggers", {})
+
+
+def _loads(text: str, overrides: list[str]) -> Any:
+    from simshear.config import loads
+
+    return loads(text, overrides)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A registered scene (module docstring). `program(cfg)`: a fresh program for a validated config;
+    `plan(cfg)`: its `ScenePlan`; `analysis`: its `AnalysisFacts`; `first_stage`: the first resumable
+    stage, in words ("the shear stage"; a stop before it cannot be resumed); `loads(text, overrides)`:
+    the config stored in a run file, validated (default `simshear.config.loads`); `triggers(tree)`:
+    the triggers' state in a checkpoint tree (a scene may read older layouts); `summary(driver)`: the
+    extra figures and warnings of the one-line summary after a run; `study`: `simshear study` runs it."""
+
+    name: str
+    config: type
+    program: Callable[[Any], Any]
+    plan: Callable[[Any], ScenePlan]
+    analysis: AnalysisFacts = AnalysisFacts()
+    first_stage: str = "the first stage"
+    loads: Callable[[str, list[str]], Any] = _loads
+    triggers: Callable[[dict[str, Any]], dict[str, Any]] = _stored_triggers
+    summary: Callable[[Any], tuple[dict[str, str], list[str]]] | None = None
+    study: bool = False
+
+
+_SCENES: dict[str, Scene] = {}
+_found = False
+
+
+def register(scene: Scene) -> Scene:
+    """Add `scene` (the scene modules are found by themselves; this is for scenes defined elsewhere,
+    e.g. in a test); a second scene of the same name is refused."""
+    if scene.name in _SCENES and _SCENES[scene.name] is not scene:
+        raise ValueError(f"a scene named {scene.name!r} is registered already")
+    _SCENES[scene.name] = scene
+    return scene
+
+
+def unregister(name: str) -> None:
+    """Remove the scene `name` (a test's own scene, when the test is done)."""
+    _SCENES.pop(name, None)
+
+
+def _discover() -> None:
+    """Import every module of `simshear.scenes` and register the `SCENE` it defines (once)."""
+    global _found
+    if _found:
+        return
+    import simshear.scenes as package
+
+    for info in pkgutil.iter_modules(package.__path__):
+        if info.name == "registry":
+            continue
+        module = importlib.import_module(f"{package.__name__}.{info.name}")
+        scene = getattr(module, "SCENE", None)
+        if isinstance(scene, Scene):
+            register(scene)
+    _found = True
+
+
+def names() -> list[str]:
+    """The names of the registered scenes."""
+    _discover()
+    return sorted(_SCENES)
+
+
+def get(name: str) -> Scene:
+    """The scene `name`; RunFileError naming the known scenes otherwise (the name comes from a run file)."""
+    _discover()
+    try:
+        return _SCENES[name]
+    except KeyError:
+        raise RunFileError(
+            f"scene {name!r} is not a scene this simshear knows; known scenes: {', '.join(names())}"
+        ) from None
+
+
+def for_config(cfg: Any) -> Scene:
+    """The scene of a validated config (its `scene` key)."""
+    return get(cfg.scene)
