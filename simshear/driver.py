@@ -382,6 +382,7 @@ class Driver:
 
     def continue_run(self) -> Program:
         """Run on from the checkpoint `resume` read, to the end."""
+        self.warmup(self.eng.threads)
         return self._guarded(lambda: self._run_stages(self.eng, resumed=True))
 
     @classmethod

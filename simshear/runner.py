@@ -138,11 +138,12 @@ def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -
     with run_lock(out), _Progress(not quiet) as progress:
         try:
             driver = Driver.resume(out, progress, overrides)
+            before = dict(driver.timing)  # the timing of the run so far, restored from the checkpoint
             driver.continue_run()
         except NumericalError as exc:
             exc.args = (in_config_terms(str(exc)),)
             raise
-        return _summary(get(driver.scene.name), driver, out, t0)
+        return _summary(get(driver.scene.name), driver, out, t0, before)
 
 
 def _shear_inertial_number(out: Path) -> dict[str, Any]:
@@ -182,11 +183,12 @@ def _fabric_warning(out: Path) -> list[str]:
     ]
 
 
-def _summary(scene, driver, out: Path, t0: float) -> RunSummary:
-    """The one-line summary of a run: steps, times, the scene's own figures and every warning (for a
-    shear test also its inertial number and the fabric check, from the run file's series)."""
+def _summary(scene, driver, out: Path, t0: float, before: dict[str, float] | None = None) -> RunSummary:
+    """The one-line summary of a run: steps, times (of this process: `before` is the timing a resume
+    started from), the scene's own figures and every warning (for a shear test also its inertial
+    number and the fabric check, from the run file's series)."""
     eng = driver.eng
-    timing = driver.timing
+    timing = {k: v - (before or {}).get(k, 0.0) for k, v in driver.timing.items()}
     wall = wallclock.perf_counter() - t0
     extra, warnings = scene.summary(driver) if scene.summary is not None else ({}, [])
     warnings = [w for w in driver.program.warnings.splitlines() if w] + warnings

@@ -231,3 +231,33 @@ def test_resume_may_change_numerics_only(tmp_path, short_run):
     assert run.series["shear_strain"][-1] == pytest.approx(cfg.shear.target_shear_strain, abs=1e-5)
     with pytest.raises(ConfigError, match="complete"):
         SimpleShear.resume(out)
+
+
+def test_a_checkpoint_of_the_earlier_layout_resumes(short_run, tmp_path):
+    """Checkpoints written before the run driver kept the event schedule in the scene's state
+    (next_record, next_frame, frames_done) rather than with the triggers: they resume alike."""
+    cfg, _, ref = short_run
+    out = tmp_path / "old.h5"
+    calls = []
+
+    def stop(info):
+        calls.append(info)
+        if info.get("stage") == "shear" and len(calls) == 9:
+            sim.request_stop("test interrupt")
+
+    sim = SimpleShear(cfg, out, progress=stop)
+    with pytest.raises(Interrupted):
+        sim.run()
+    with h5py.File(out, "r+") as f:
+        cp = f["simshear/checkpoint"]
+        trig = cp["triggers"]
+        cp["scene"].attrs["next_record"] = trig["record"].attrs["next"]
+        cp["scene"].attrs["next_frame"] = trig["frame/1"].attrs["next"]
+        cp["scene"].create_dataset("frames_done", data=trig["frame/0/done"][()])
+        del cp["triggers"]
+    again = SimpleShear.resume(out)
+    again.continue_run()
+    got = read_run(out)
+    for name in ("step", "shear_strain", "stress", "fabric_all"):
+        assert np.array_equal(got.series[name], ref.series[name]), name
+    assert np.array_equal(got.frame_strains(), ref.frame_strains())
