@@ -488,17 +488,18 @@ class ContactCensus:
     sliding_fraction: float
 
 
-def contact_census(j, sliding, n_particles: int) -> ContactCensus:
-    """The :class:`ContactCensus` of a contact list: j (M,) int (j < 0: a wall), sliding (M,) bool,
-    over ``n_particles`` particles (rattlers included, as PFC counts)."""
+def contact_census(i, j, sliding, n_particles: int) -> ContactCensus:
+    """The :class:`ContactCensus` of a contact list i, j (M,) int (j < 0: a wall), sliding (M,) bool,
+    over ``n_particles`` particles: :func:`coordination_number` over all of them (rattlers included,
+    as PFC counts) and :func:`sliding_fraction` of the particle-particle contacts."""
     j = np.asarray(j)
-    pp = j >= 0
-    n_pp = int(np.count_nonzero(pp))
+    n_pp = int(np.count_nonzero(j >= 0))
+    sliding = sliding_fraction(sliding, j)
     return ContactCensus(
         contacts=n_pp,
-        wall_contacts=int(len(pp) - n_pp),
-        coordination_number=2.0 * n_pp / n_particles,
-        sliding_fraction=float(np.mean(np.asarray(sliding)[pp])) if n_pp else 0.0,
+        wall_contacts=int(j.size - n_pp),
+        coordination_number=coordination_number(i, j, n_particles).z,
+        sliding_fraction=sliding if n_pp else 0.0,
     )
 
 

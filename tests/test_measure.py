@@ -205,3 +205,17 @@ def test_sliding_fraction():
     assert ms.sliding_fraction(s, np.array([1, 2, 3, -1])) == pytest.approx(1 / 3)
     assert ms.sliding_fraction(s, np.array([1, 2, 3, -1]), include_walls=True) == 0.5
     assert np.isnan(ms.sliding_fraction(s, contacts=np.zeros(4, bool)))
+
+
+def test_contact_census_counts_coordination_and_sliding():
+    from simshear.measure import contact_census, coordination_number, sliding_fraction
+
+    i = np.array([0, 0, 1, 2, 3])
+    j = np.array([1, 2, 2, -1, -2])
+    sliding = np.array([True, False, False, True, True])
+    c = contact_census(i, j, sliding, 5)
+    assert (c.contacts, c.wall_contacts) == (3, 2)
+    assert c.coordination_number == coordination_number(i, j, 5).z == 2.0 * 3 / 5
+    assert c.sliding_fraction == sliding_fraction(sliding, j) == pytest.approx(1 / 3)
+    alone = contact_census(np.array([0]), np.array([-1]), np.array([True]), 2)  # wall contacts only
+    assert alone.sliding_fraction == 0.0 and alone.coordination_number == 0.0

@@ -164,3 +164,25 @@ def test_sigterm_interrupts_a_particles_run_resumably(tmp_path):
     ref = tmp_path / "ref.h5"
     run_config(cfgmod.load(cfg), ref, quiet=True)
     assert results_digest(out) == results_digest(ref)
+
+
+def test_the_plan_has_the_engines_stability_limit_with_fixed_disks(tmp_path):
+    """The planner's critical timestep is the engine's: fixed disks do not limit it (a small fixed disk
+    would otherwise halve the timestep `simshear validate` prints, against the one that runs)."""
+    from simshear.plan import plan
+    from simshear.scenes.particles import build
+
+    text = {
+        "scene": "particles",
+        "duration": 1e-3,
+        "disks": [
+            {"position": [0.0, 0.0], "radius": 0.005},
+            {"position": [0.02, 0.0], "radius": 0.001, "fixed": True},
+        ],
+    }
+    path = tmp_path / "f.yaml"
+    path.write_text(yaml.safe_dump(text))
+    cfg = cfgmod.load(path)
+    p = plan(cfg)
+    eng = build(cfg)
+    assert p.critical_timestep == eng.dt_crit and p.timestep == eng.dt

@@ -59,7 +59,7 @@ def observe(eng: Engine) -> dict[str, np.ndarray | float | int]:
     contact counts, the force each wall receives (W, 2) [N/m], the energy budget [J/m]."""
     p = eng.particles
     c = eng.contacts()
-    census = measure.contact_census(c.j, c.sliding, p.n)
+    census = measure.contact_census(c.i, c.j, c.sliding, p.n)
     mom = (p.mass[:, None] * p.vel).sum(axis=0)
     ang = float(
         np.sum(p.mass * (p.pos[:, 0] * p.vel[:, 1] - p.pos[:, 1] * p.vel[:, 0]) + p.inertia * p.omega)

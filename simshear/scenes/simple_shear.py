@@ -201,7 +201,7 @@ def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, An
     )
     rate = measure.circle_strain_rate(p.pos, p.vel, centre, R)
     pp = c["j"] >= 0
-    census = measure.contact_census(c["j"], c["sliding"], p.n)
+    census = measure.contact_census(c["i"], c["j"], c["sliding"], p.n)
     energy = eng.energy()
     row = {
         "shear_strain": st.gamma,
