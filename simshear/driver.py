@@ -301,8 +301,15 @@ class Driver:
         for k, stage in enumerate(self.program.stages(eng)):
             self.current = stage
             if resumed and k == 0:
+                state = self._trigger_state or {}
+                missing = [op.name for op in stage.operations if op.name not in state]
+                if missing:
+                    raise RunFileError(
+                        f"{self.out}: /simshear/checkpoint has no state of the trigger(s) {', '.join(missing)} "
+                        f"of the {stage.name} stage: a damaged run file; refusing to resume it"
+                    )
                 for op in stage.operations:
-                    op.trigger.load((self._trigger_state or {})[op.name])
+                    op.trigger.load(state[op.name])
             else:
                 stage.begin(self, eng)
                 if stage.checkpoint_at_begin:
