@@ -209,9 +209,11 @@ class Program(Protocol):
 class Driver:
     """Runs (or resumes) one program and writes its run file `out`.
 
-    `scene`: the registered scene (its name is written to the file: the key of `--resume`); `progress`: called with a
-    dict at each event (and by the preparation); `overwrite`: replace an existing run file (kept until
-    the new run's first flush of data). `timing` [s]: compile_s (compiling or loading kernels), loop_s
+    `scene`: the registered scene (its name is written to the file: the key of `--resume`); `cfg`: the
+    validated config (its `output.checkpoint_interval` [s of wall time] sets the checkpoint cadence,
+    its `numerics.*` are what a resume may change); `progress`: called with a dict at each event (and
+    by the preparation); `overwrite`: replace an existing run file (kept until the new run's first
+    flush of data). `timing` [s]: compile_s (compiling or loading kernels), loop_s
     (inside the step loop, split by the program's timing keys), bookkeeping_s (records, frames, file
     writes in the stages)."""
 
