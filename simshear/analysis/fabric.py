@@ -264,6 +264,105 @@ def _complex_stats(Y):
     return amp, ang, se_r, se_ang
 
 
+def _selected(normal, fn, ft, j, mask, include_walls, weights):
+    """Check the contact arrays and apply the selection (mask, particle-particle only unless
+    ``include_walls``); returns (normal (M, 2), fn (M,), ft (M,), weights (M,) or None)."""
+    normal = np.asarray(normal, dtype=float)
+    fn = np.asarray(fn, dtype=float)
+    ft = np.asarray(ft, dtype=float)
+    if normal.ndim != 2 or normal.shape[1] != 2:
+        raise ValueError(f"normal must have shape (M, 2), got {normal.shape}")
+    M0 = normal.shape[0]
+    if fn.shape != (M0,) or ft.shape != (M0,):
+        raise ValueError("fn and ft must have shape (M,) matching normal")
+    sel = np.ones(M0, dtype=bool)
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (M0,):
+            raise ValueError("mask must have shape (M,)")
+        sel &= mask
+    if j is not None and not include_walls:
+        j = np.asarray(j)
+        if j.shape != (M0,):
+            raise ValueError("j must have shape (M,)")
+        sel &= j >= 0
+    if weights is not None:
+        weights = np.asarray(weights, dtype=float)
+        if weights.shape != (M0,):
+            raise ValueError("weights must have shape (M,)")
+        weights = weights[sel]
+    normal, fn, ft = normal[sel], fn[sel], ft[sel]
+    if normal.shape[0] == 0:
+        raise ValueError("no contacts selected")
+    norms = np.linalg.norm(normal, axis=1)
+    if not np.all(np.isfinite(norms)) or np.any(np.abs(norms - 1.0) > 1e-6):
+        raise ValueError("normals must be unit vectors")
+    if not (np.all(np.isfinite(fn)) and np.all(np.isfinite(ft))):
+        raise ValueError("forces must be finite")
+    return normal, fn, ft, weights
+
+
+def _tensor_estimator(theta, fn, ft, weights, f0_from):
+    """The moment estimator (module docstring): ((a, theta_a, a_n, theta_n, a_t, theta_t, f0), the
+    standard errors as keyword arguments of :class:`Anisotropy`, f0 of the contacts, directional f0)."""
+    z = np.exp(2j * theta)
+    Ya = 2.0 * z
+    if weights is None:
+        a, th_a, se_a, se_tha = _complex_stats(Ya)
+    else:
+        m = np.sum(weights * Ya) / weights.sum()
+        a, th_a, se_a, se_tha = float(abs(m)), 0.5 * float(np.angle(m)), np.nan, np.nan
+    wc = 1.0 + a * np.cos(2.0 * (theta - th_a))
+    if np.any(wc <= 0):
+        raise ValueError("fabric anisotropy a >= 1: E(theta) is negative somewhere, cannot weight forces")
+    f0_c = float(fn.mean())
+    f0_d = float(np.mean(fn / wc))
+    f0 = f0_c if f0_from == "contacts" else f0_d
+    if f0 <= 0:
+        raise ValueError("mean normal force must be positive")
+    an, th_n, se_an, se_thn = _complex_stats(2.0 * fn * z / (wc * f0))
+    at, th_t, se_at, se_tht = _complex_stats(2j * ft * z / (wc * f0))
+    se = dict(se_a=se_a, se_theta_a=se_tha, se_a_n=se_an, se_theta_n=se_thn, se_a_t=se_at, se_theta_t=se_tht)
+    return (a, th_a, an, th_n, at, th_t, f0), se, f0_c, f0_d
+
+
+def _binned_estimator(centres, E, fn_mean, ft_mean, d, K, f0_contacts, f0_from):
+    """Eqs 6-8 over the histograms (bin width d [rad], bin-width correction K):
+    (a, theta_a, a_n, theta_n, a_t, theta_t, f0)."""
+    cE = np.sum(E * np.cos(2 * centres)) * d * K
+    sE = np.sum(E * np.sin(2 * centres)) * d * K
+    c0n, cn, sn = _harmonic_lsq(centres, fn_mean)
+    _, ct, st = _harmonic_lsq(centres, ft_mean)
+    f0 = f0_contacts if f0_from == "contacts" else c0n
+    return (
+        2.0 * np.hypot(cE, sE), 0.5 * np.arctan2(sE, cE),
+        K * np.hypot(cn, sn) / f0, 0.5 * np.arctan2(sn, cn),
+        K * np.hypot(ct, st) / f0, 0.5 * np.arctan2(ct, -st),
+        f0,
+    )  # fmt: skip
+
+
+def _anisotropy(name, params, centres, E, fn_mean, ft_mean, **se) -> Anisotropy:
+    """An :class:`Anisotropy` from (a, theta_a, a_n, theta_n, a_t, theta_t, f0), with the residuals of
+    its fits against the histograms."""
+    a, tha, an, thn, at, tht, f0 = params
+    tha, thn, tht = (float(wrap_axial(x)) for x in (tha, thn, tht))
+    return Anisotropy(
+        estimator=name,
+        a=float(a),
+        theta_a=tha,
+        a_n=float(an),
+        theta_n=thn,
+        a_t=float(at),
+        theta_t=tht,
+        f0=float(f0),
+        residual_E=_rel_rms(E, fourier_E(centres, a, tha), 1.0 / _TWO_PI),
+        residual_fn=_rel_rms(fn_mean, fourier_fn(centres, f0, an, thn), f0),
+        residual_ft=_rel_rms(ft_mean, fourier_ft(centres, f0, at, tht), f0),
+        **se,
+    )
+
+
 def analyse_fabric(
     normal,
     fn,
@@ -292,124 +391,29 @@ def analyse_fabric(
     f0_from : "contacts" (mean fn over selected contacts, the paper's f0) or "directional".
     correct_bin_width : divide the binned harmonics by sin(d)/d (bin-averaging attenuation).
     """
-    normal = np.asarray(normal, dtype=float)
-    fn = np.asarray(fn, dtype=float)
-    ft = np.asarray(ft, dtype=float)
-    if normal.ndim != 2 or normal.shape[1] != 2:
-        raise ValueError(f"normal must have shape (M, 2), got {normal.shape}")
-    M0 = normal.shape[0]
-    if fn.shape != (M0,) or ft.shape != (M0,):
-        raise ValueError("fn and ft must have shape (M,) matching normal")
     if f0_from not in ("contacts", "directional"):
         raise ValueError("f0_from must be 'contacts' or 'directional'")
-    sel = np.ones(M0, dtype=bool)
-    if mask is not None:
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != (M0,):
-            raise ValueError("mask must have shape (M,)")
-        sel &= mask
-    if j is not None and not include_walls:
-        j = np.asarray(j)
-        if j.shape != (M0,):
-            raise ValueError("j must have shape (M,)")
-        sel &= j >= 0
-    if weights is not None:
-        weights = np.asarray(weights, dtype=float)
-        if weights.shape != (M0,):
-            raise ValueError("weights must have shape (M,)")
-        weights = weights[sel]
-    normal, fn, ft = normal[sel], fn[sel], ft[sel]
-    M = normal.shape[0]
-    if M == 0:
-        raise ValueError("no contacts selected")
-    norms = np.linalg.norm(normal, axis=1)
-    if not np.all(np.isfinite(norms)) or np.any(np.abs(norms - 1.0) > 1e-6):
-        raise ValueError("normals must be unit vectors")
-    if not (np.all(np.isfinite(fn)) and np.all(np.isfinite(ft))):
-        raise ValueError("forces must be finite")
-
+    normal, fn, ft, weights = _selected(normal, fn, ft, j, mask, include_walls, weights)
     theta = contact_angles(normal)
     n_half, d = _bins(bin_deg)
     K = d / np.sin(d) if correct_bin_width else 1.0
     centres, E = contact_distribution(theta, weights, bin_deg)
     fn_mean, counts = _binned_mean(theta, fn, n_half, d)
     ft_mean, _ = _binned_mean(theta, ft, n_half, d)
-    z = np.exp(2j * theta)
-
-    # ---- tensor (moment) estimator
-    Ya = 2.0 * z
-    if weights is None:
-        a_ten, th_a_ten, se_a, se_tha = _complex_stats(Ya)
-    else:
-        m = np.sum(weights * Ya) / weights.sum()
-        a_ten, th_a_ten, se_a, se_tha = float(abs(m)), 0.5 * float(np.angle(m)), np.nan, np.nan
-    wc = 1.0 + a_ten * np.cos(2.0 * (theta - th_a_ten))
-    if np.any(wc <= 0):
-        raise ValueError("fabric anisotropy a >= 1: E(theta) is negative somewhere, cannot weight forces")
-    f0_c = float(fn.mean())
-    f0_d_t = float(np.mean(fn / wc))
-    f0_t = f0_c if f0_from == "contacts" else f0_d_t
-    if f0_t <= 0:
-        raise ValueError("mean normal force must be positive")
-    an_t, th_n_t, se_an, se_thn = _complex_stats(2.0 * fn * z / (wc * f0_t))
-    at_t, th_t_t, se_at, se_tht = _complex_stats(2j * ft * z / (wc * f0_t))
-
-    # ---- binned estimator (Eqs 6-8)
-    cE = np.sum(E * np.cos(2 * centres)) * d * K
-    sE = np.sum(E * np.sin(2 * centres)) * d * K
-    a_b, th_a_b = 2.0 * np.hypot(cE, sE), 0.5 * np.arctan2(sE, cE)
-    c0n, cn, sn = _harmonic_lsq(centres, fn_mean)
-    _, ct, st = _harmonic_lsq(centres, ft_mean)
-    f0_d_b = c0n
-    f0_b = f0_c if f0_from == "contacts" else f0_d_b
-    an_b, th_n_b = K * np.hypot(cn, sn) / f0_b, 0.5 * np.arctan2(sn, cn)
-    at_b, th_t_b = K * np.hypot(ct, st) / f0_b, 0.5 * np.arctan2(ct, -st)
-
-    def make(name, a, tha, an, thn, at, tht, f0, **se):
-        tha, thn, tht = (float(wrap_axial(x)) for x in (tha, thn, tht))
-        return Anisotropy(
-            estimator=name,
-            a=float(a),
-            theta_a=tha,
-            a_n=float(an),
-            theta_n=thn,
-            a_t=float(at),
-            theta_t=tht,
-            f0=float(f0),
-            residual_E=_rel_rms(E, fourier_E(centres, a, tha), 1.0 / _TWO_PI),
-            residual_fn=_rel_rms(fn_mean, fourier_fn(centres, f0, an, thn), f0),
-            residual_ft=_rel_rms(ft_mean, fourier_ft(centres, f0, at, tht), f0),
-            **se,
-        )
-
-    binned = make("binned", a_b, th_a_b, an_b, th_n_b, at_b, th_t_b, f0_b)
-    tensor = make(
-        "tensor",
-        a_ten,
-        th_a_ten,
-        an_t,
-        th_n_t,
-        at_t,
-        th_t_t,
-        f0_t,
-        se_a=se_a,
-        se_theta_a=se_tha,
-        se_a_n=se_an,
-        se_theta_n=se_thn,
-        se_a_t=se_at,
-        se_theta_t=se_tht,
-    )
+    tensor, se, f0_c, f0_d = _tensor_estimator(theta, fn, ft, weights, f0_from)
+    binned = _binned_estimator(centres, E, fn_mean, ft_mean, d, K, f0_c, f0_from)
+    hists = (centres, E, fn_mean, ft_mean)
     return FabricResult(
         centres=centres,
         E=E,
         fn_mean=fn_mean,
         ft_mean=ft_mean,
         counts=counts,
-        n_contacts=M,
+        n_contacts=normal.shape[0],
         f0_contacts=f0_c,
-        f0_directional=float(f0_d_t),
-        binned=binned,
-        tensor=tensor,
+        f0_directional=f0_d,
+        binned=_anisotropy("binned", binned, *hists),
+        tensor=_anisotropy("tensor", tensor, *hists, **se),
         bin_deg=bin_deg,
     )
 
