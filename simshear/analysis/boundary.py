@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from simshear.analysis.spec import analysis_spec
+
 __all__ = [
     "BOTTOM",
     "LEFT",
@@ -45,7 +47,9 @@ __all__ = [
     "boundary_stress",
 ]
 
-BOTTOM, LEFT, RIGHT, TOP = 0, 1, 2, 3
+# the simple-shear scene's wall order, from the one place that knows it
+_WALLS = analysis_spec("simple_shear").walls
+BOTTOM, LEFT, RIGHT, TOP = _WALLS.bottom, _WALLS.left, _WALLS.right, _WALLS.top
 
 
 def boundary_stress(wall_force, height, width: float, side_wall_angle=None) -> np.ndarray:
@@ -56,7 +60,7 @@ def boundary_stress(wall_force, height, width: float, side_wall_angle=None) -> n
     The tensor is symmetric by construction (sigma_yx := sigma_xy).
     """
     f = np.asarray(wall_force, dtype=float)
-    if f.ndim != 3 or f.shape[1:] != (4, 2):
+    if f.ndim != 3 or f.shape[1:] != (_WALLS.count, 2):
         raise ValueError(f"wall_force must be (T, 4, 2), got {f.shape}")
     T = f.shape[0]
     h = np.asarray(height, dtype=float)
