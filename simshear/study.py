@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from simshear import config as cfgmod
-from simshear.analysis.report import QUASI_STATIC_I, inertial_number
+from simshear.analysis.inertial import QUASI_STATIC_I, shear_inertial_number
 from simshear.analysis.tensors import mean_stress, stress_ratio
 from simshear.config import SimpleShearConfig
 from simshear.errors import ConfigError, Interrupted, SimshearError
@@ -242,13 +242,12 @@ def outputs(series: dict[str, np.ndarray], cfg: SimpleShearConfig, end_strain: f
         a_peak=float(c.a[k]),
         gamma_max=float(c.gamma[-1]),
     )
-    t = np.asarray(series["time"], dtype=float)
-    g = np.asarray(series["shear_strain"], dtype=float)
-    rate = (g[-1] - g[0]) / (t[-1] - t[0]) if t[-1] > t[0] else math.nan
     sp = cfg.specimen
     d_mean = 2.0 * sum(r * n for r, n in zip(sp.radii, sp.counts, strict=True)) / sp.n_particles
-    p_mean = float(np.nanmean(mean_stress(series["stress"])))
-    o.inertial_number = inertial_number(rate, d_mean, cfg.material.density, p_mean)
+    p = mean_stress(series["stress"])
+    o.inertial_number = shear_inertial_number(
+        series["shear_strain"], series["time"], p, d_mean, cfg.material.density
+    )["I"]
     return o
 
 
