@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from simshear.analysis import report
+from simshear.analysis.runs import frame_centre
 from simshear.analysis.tensors import tensor_from_invariants
 from simshear.errors import ConfigError
 
@@ -246,7 +247,7 @@ def test_circle_strain_agrees_with_the_particle_displacements(tiny_run):
         if f1.shear_strain - f0.shear_strain < 0.005:
             continue
         x0, x1 = f0.particles["position"], f1.particles["position"]
-        c = report._frame_centre(f0.walls, cfg.specimen.width)
+        c = frame_centre(f0.walls, cfg.specimen.width)
         sel = np.sum((x0 - c) ** 2, axis=1) <= cfg.measurement.circle_radius**2
         X = x0[sel] - x0[sel].mean(0)
         U = (x1 - x0)[sel] - (x1 - x0)[sel].mean(0)

@@ -1,4 +1,4 @@
-"""Paper-style matplotlib figures over plain arrays (Figs 4, 5, 7-13). No screen needed (Agg backend).
+"""Paper-style matplotlib figures over plain arrays (Figs 4, 5, 7-13), and several runs overlaid. No screen needed (Agg backend).
 
 Every function returns a ``matplotlib.figure.Figure``; :func:`save` writes it as PNG and/or PDF.
 Angles are passed in radians (the library convention) and plotted in degrees, counterclockwise from the
@@ -23,6 +23,7 @@ from simshear.analysis.fabric import fourier_E, fourier_fn, fourier_ft  # noqa: 
 __all__ = [
     "fig_bands",
     "fig_error_vs_M",
+    "fig_overlay",
     "fig_anisotropy",
     "fig_anisotropy_directions",
     "fig_principal_directions",
@@ -281,5 +282,25 @@ def fig_error_vs_M(M, curves, M_used=None) -> Figure:
                 ax.axvline(m, color="0.5", lw=0.6, ls=":")
         ax.set_xlabel("critical stress ratio $M$ (-)")
         ax.set_ylabel(r"MAE of $d\varepsilon_v/d\varepsilon_s$ (-)")
+        ax.legend(frameon=False, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+        return fig
+
+
+def fig_overlay(x_list, y_specs, labels, xlabel, ylabel, size=(3.4, 2.6), hline=None) -> Figure:
+    """Several runs in one axes, a colour per run: x_list one (T,) x per run, y_specs one list of
+    [(y (T,), style, series name)] per run, labels the runs' names; legend outside on the right."""
+    with plt.rc_context(_STYLE):
+        fig = Figure(figsize=size)
+        ax = fig.subplots()
+        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        for r, (x, specs, lab) in enumerate(zip(x_list, y_specs, labels, strict=True)):
+            for y, style, name in specs:
+                ax.plot(
+                    x, y, style, color=colors[r % len(colors)], ms=2.5, mfc="none", label=f"{lab}: {name}"
+                )
+        if hline is not None:
+            ax.axhline(hline, color="0.6", lw=0.6)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
         ax.legend(frameon=False, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         return fig
