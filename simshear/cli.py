@@ -27,7 +27,7 @@ if os.path.basename(sys.argv[0] if sys.argv else "") in ("simshear", "__main__.p
     signal.signal(signal.SIGTERM, _early_exit)
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 from typer.exceptions import Abort as TyperAbort
@@ -168,15 +168,56 @@ OutOpt = Annotated[
 StrainsOpt = Annotated[
     str, typer.Option("--strains", help="shear strains of the rose diagrams, comma-separated")
 ]
+# The choices of the analysis options (simshear.analysis.options holds the same, tested equal; it is not
+# imported here so that the command line starts without numpy). A bad value is refused by typer, exit 2.
+Region = Literal["circle", "all"]
+FORMAT_CHOICES = ("png", "pdf", "svg")
+BIN_CHOICES = (1, 2, 3, 4, 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60)  # the whole-degree widths
+
+
+def _bins_choice(value: str) -> float:
+    """--bins: a width [deg] of at least 1 that divides 180 into at least 3 bins (whole or not)."""
+    from simshear.analysis.options import bin_width
+
+    b = bin_width(value)
+    if b is None:
+        raise typer.BadParameter(
+            f"{value!r} is not one of {', '.join(map(str, BIN_CHOICES))} (nor another width [deg] of at "
+            "least 1 that divides 180 into at least 3 bins, e.g. 7.5)"
+        )
+    return b
+
+
+def _format_choice(value: str) -> str:
+    """--format: png, pdf or svg, in any case, with or without a leading dot."""
+    from simshear.analysis.options import figure_format
+
+    f = figure_format(value)
+    if f is None:
+        raise typer.BadParameter(f"{value!r} is not one of {', '.join(map(repr, FORMAT_CHOICES))}.")
+    return f
+
+
 BinsOpt = Annotated[
-    float, typer.Option("--bins", help="bin width of the distributions [deg]; must divide 180")
+    float,
+    typer.Option(
+        "--bins",
+        parser=_bins_choice,
+        metavar="<deg>",
+        help="bin width of the distributions [deg]: " + ", ".join(map(str, BIN_CHOICES)) + " (divides 180)",
+    ),
 ]
 RegionOpt = Annotated[
-    str, typer.Option("--region", help="contacts used: 'circle' (measurement circle) or 'all'")
+    Region, typer.Option("--region", help="contacts used: 'circle' (measurement circle) or 'all'")
 ]
 FormatOpt = Annotated[
     list[str] | None,
-    typer.Option("--format", help="figure format: png, pdf or svg; repeatable [default: png]"),
+    typer.Option(
+        "--format",
+        parser=_format_choice,
+        metavar="[png|pdf|svg]",
+        help="figure format: png, pdf or svg; repeatable [default: png]",
+    ),
 ]
 
 

@@ -83,3 +83,53 @@ def test_usage_errors_exit_2():
 def test_debug_shows_traceback():
     res = run_cli("--debug", "validate", "configs/oda_dense.yaml", "--set", "material.kn=-1")
     assert res.returncode != 0 and "Traceback" in res.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# The analysis options are typer choices: a bad value is typer's "Invalid value", exit 2
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "choices"),
+    [
+        ("--region", "box", "'circle', 'all'"),
+        ("--format", "jpg", "'png', 'pdf', 'svg'"),
+        ("--bins", "7", "1, 2, 3, 4, 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"),
+    ],
+)
+@pytest.mark.parametrize("command", ["analyze", "fabric", "qp", "dilatancy"])
+def test_analyze_option_choices_are_refused_by_typer(tmp_path, capsys, command, option, value, choices):
+    rc = main([command, str(tmp_path / "whatever.h5"), option, value])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert f"Invalid value for '{option}'" in err and f"'{value}' is not one of {choices}" in err
+    assert "Traceback" not in err
+
+
+def test_analyze_option_choices_accept_what_they_accepted(tmp_path, monkeypatch):
+    """Case and a leading dot in --format, any width 180/n in --bins (7.5, 10.0), and the defaults."""
+    import simshear.cli as cli
+
+    seen = []
+    monkeypatch.setattr(cli, "_analyze", lambda *args: seen.append(args))
+    run = str(tmp_path / "r.h5")
+    args = ["--format", "PNG", "--format", ".pdf", "--format", "svg", "--bins", "7.5", "--region", "all"]
+    assert main(["analyze", run, *args]) == 0
+    assert main(["analyze", run, "--bins", "10.0"]) == 0
+    assert main(["fabric", run]) == 0
+    (_, _, _, _, bins, region, fmt), (*_, bins2, _, _), (*_, bins3, region3, fmt3) = seen
+    assert (bins, region, fmt) == (7.5, "all", ["png", "pdf", "svg"])
+    assert bins2 == 10.0 and (bins3, region3, fmt3) == (10.0, "circle", None)
+
+
+def test_analyze_option_choices_are_those_of_the_library():
+    import typing
+
+    import simshear.cli as cli
+    from simshear.analysis import options
+
+    assert typing.get_args(cli.Region) == options.REGIONS
+    assert cli.FORMAT_CHOICES == options.FORMATS
+    assert cli.BIN_CHOICES == options.BIN_CHOICES
+    assert all(options.bin_width(180 / n) == 180 / n for n in range(3, 181))
+    assert options.bin_width(0.5) is None and options.bin_width(7) is None
