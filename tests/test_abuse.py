@@ -18,13 +18,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear.cli import main
 from simshear.errors import ConfigError, RunFileError
 from simshear.io.hdf5 import RunWriter, read_run, run_lock
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY = str(ROOT / "configs/tiny.yaml")
 DENSE = str(ROOT / "configs/oda_dense.yaml")
 # the tiny test sheared to 0.02 only: about 5 s of preparation and 1 s of shear

@@ -8,15 +8,13 @@ import json
 import math
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear.analysis import ensemble as E
 from simshear.analysis.claims import paper_claims
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _summary(x, y, flag, holds, value, vec):

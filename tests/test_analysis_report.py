@@ -9,18 +9,17 @@ import math
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear.analysis import report
 from simshear.analysis.runs import frame_centre
 from simshear.analysis.tensors import tensor_from_invariants
 from simshear.errors import ConfigError
 
-ROOT = Path(__file__).resolve().parents[1]
 FIGS = [
     "fig04_stress_strain", "fig05_principal_directions", "fig07_rose_normals", "fig08_rose_normal_forces",
     "fig09_rose_tangential_forces", "fig10_anisotropy", "fig11_directions", "fig12_stress_fabric",

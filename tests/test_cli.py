@@ -6,8 +6,11 @@ import subprocess
 import sys
 
 import pytest
+from conftest import ROOT
 
 from simshear.cli import main
+
+DENSE = str(ROOT / "configs/oda_dense.yaml")
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -17,7 +20,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_validate_prints_resolved_config_and_derived_figures(capsys):
-    assert main(["validate", "configs/oda_dense.yaml", "--set", "shear.friction=0.3"]) == 0
+    assert main(["validate", DENSE, "--set", "shear.friction=0.3"]) == 0
     out = capsys.readouterr().out
     assert "friction: 0.3" in out
     assert "critical timestep" in out and "timestep used" in out
@@ -55,7 +58,7 @@ CASES = [
 @pytest.mark.parametrize("command", ["validate", "run"])
 def test_bad_input_exits_2_without_traceback(tmp_path, case, text, args, key, command):
     if text is None:
-        path = "configs/oda_dense.yaml"
+        path = DENSE
     elif text == "MISSING":
         path = str(tmp_path / "nope.yaml")
     else:
@@ -74,14 +77,14 @@ def test_bad_input_exits_2_without_traceback(tmp_path, case, text, args, key, co
 
 
 def test_usage_errors_exit_2():
-    for args in (["validate"], ["nonsense"], ["validate", "configs/oda_dense.yaml", "--frobnicate"]):
+    for args in (["validate"], ["nonsense"], ["validate", DENSE, "--frobnicate"]):
         res = run_cli(*args)
         assert res.returncode == 2, (args, res.stderr)
         assert "Traceback" not in res.stderr
 
 
 def test_debug_shows_traceback():
-    res = run_cli("--debug", "validate", "configs/oda_dense.yaml", "--set", "material.kn=-1")
+    res = run_cli("--debug", "validate", DENSE, "--set", "material.kn=-1")
     assert res.returncode != 0 and "Traceback" in res.stderr
 
 

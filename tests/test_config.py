@@ -6,14 +6,18 @@ import math
 
 import pytest
 import yaml
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear.errors import ConfigError
 
+DENSE = ROOT / "configs/oda_dense.yaml"
+LOOSE = ROOT / "configs/oda_loose.yaml"
+
 
 def test_paper_configs_hold_table_1():
-    dense = cfgmod.load("configs/oda_dense.yaml")
-    loose = cfgmod.load("configs/oda_loose.yaml")
+    dense = cfgmod.load(DENSE)
+    loose = cfgmod.load(LOOSE)
     for cfg in (dense, loose):
         assert cfg.specimen.counts == [243, 146, 78]
         assert cfg.specimen.radii == [0.003, 0.004, 0.005]
@@ -33,7 +37,7 @@ def test_paper_configs_hold_table_1():
 
 def test_defaults_equal_the_paper_config():
     """A config of just `scene: simple_shear` is the dense test: the file only spells out the defaults."""
-    dense = cfgmod.load("configs/oda_dense.yaml")
+    dense = cfgmod.load(DENSE)
     bare = cfgmod.validate({"scene": "simple_shear", "name": "oda_dense"})
     assert bare == dense
 
@@ -47,13 +51,13 @@ def test_pfc_series_stiffness_and_contact_choice():
 
 
 def test_dump_round_trips():
-    cfg = cfgmod.load("configs/oda_loose.yaml", ["shear.friction=0.3", "seed=7"])
+    cfg = cfgmod.load(LOOSE, ["shear.friction=0.3", "seed=7"])
     again = cfgmod.loads(cfgmod.dump(cfg))
     assert again == cfg and again.shear.friction == 0.3 and again.seed == 7
 
 
 def test_overrides_reach_nested_and_list_items():
-    cfg = cfgmod.load("configs/oda_dense.yaml", ["specimen.radii.0=0.0025", "specimen.counts=[250, 150, 80]"])
+    cfg = cfgmod.load(DENSE, ["specimen.radii.0=0.0025", "specimen.counts=[250, 150, 80]"])
     assert cfg.specimen.radii[0] == 0.0025 and cfg.specimen.counts == [250, 150, 80]
 
 
@@ -151,10 +155,10 @@ def test_bad_files(tmp_path, text, fragment):
 )
 def test_bad_overrides(override, fragment):
     with pytest.raises(ConfigError, match=fragment.replace("[", r"\[")):
-        cfgmod.load("configs/oda_dense.yaml", [override])
+        cfgmod.load(DENSE, [override])
 
 
 def test_yaml_of_config_is_plain():
     """The resolved YAML holds only plain types, so any YAML reader (or a peer script) can parse it."""
-    text = cfgmod.dump(cfgmod.load("configs/oda_dense.yaml"))
+    text = cfgmod.dump(cfgmod.load(DENSE))
     assert yaml.safe_load(text)["specimen"]["counts"] == [243, 146, 78]

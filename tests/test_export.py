@@ -13,13 +13,13 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear.cli import main
 from simshear.io.export import export_run, gsd_box
 from simshear.io.frames import specimen_corners
 from simshear.io.hdf5 import RunWriter, read_run
 
-ROOT = Path(__file__).resolve().parents[1]
 HAS_GSD = importlib.util.find_spec("gsd") is not None
 HAS_VTK = importlib.util.find_spec("vtk") is not None
 FLOAT32 = 1e-7  # m: a position of at most 0.3 m in float32 (GSD stores single precision)

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear.analysis.boundary import boundary_stress
@@ -20,8 +21,8 @@ from simshear.io.hdf5 import read_run
 from simshear.scenes import simple_shear as ss
 from simshear.scenes.simple_shear import TOP, SimpleShear, contact_dict, height
 
-DENSE = "configs/oda_dense.yaml"
-TINY = "configs/tiny.yaml"
+DENSE = str(ROOT / "configs/oda_dense.yaml")
+TINY = str(ROOT / "configs/tiny.yaml")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from matplotlib.image import imread
 
 from simshear.io.export import export_run, gsd_box
 from simshear.io.hdf5 import read_run
 
-ROOT = Path(__file__).resolve().parents[1]
 HAS_OVITO = importlib.util.find_spec("ovito") is not None
 HAS_GSD = importlib.util.find_spec("gsd") is not None
 HAS_VTK = importlib.util.find_spec("vtk") is not None

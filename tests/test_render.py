@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import ROOT
 from matplotlib.image import imread
 
 from simshear import render as rd
@@ -19,7 +20,6 @@ from simshear.errors import UsageError
 from simshear.io.frames import frame_index, measurement_circle, specimen_corners
 from simshear.io.hdf5 import RunWriter, read_run
 
-ROOT = Path(__file__).resolve().parents[1]
 HAS_IMAGEIO = importlib.util.find_spec("imageio") is not None
 HAS_FFMPEG = HAS_IMAGEIO and importlib.util.find_spec("imageio_ffmpeg") is not None
 

@@ -11,13 +11,14 @@ import time
 import h5py
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear.errors import ConfigError, Interrupted
 from simshear.io.hdf5 import read_checkpoint, read_run
 from simshear.scenes.simple_shear import SimpleShear
 
-TINY = "configs/tiny.yaml"
+TINY = str(ROOT / "configs/tiny.yaml")
 SHORT = [
     "shear.target_shear_strain=0.02",
     "output.frame_strains=[0.0, 0.01, 0.015]",

@@ -15,6 +15,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear.core import OVERLAP, NumericalError
@@ -25,7 +26,7 @@ from simshear.plan import plan
 from simshear.scenes.simple_shear import SimpleShear
 from simshear.state import Particles
 
-TINY = "configs/tiny.yaml"
+TINY = str(ROOT / "configs/tiny.yaml")
 SHORT = ["shear.target_shear_strain=0.005", "output.frame_strains=[0.0]", "output.frame_interval=0.005"]
 
 

@@ -12,13 +12,14 @@ import time
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear import study
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import read_run
 
-TINY = "configs/tiny.yaml"
+TINY = str(ROOT / "configs/tiny.yaml")
 SHORT = ["shear.target_shear_strain=0.01", "output.frame_strains=[0.0]", "output.frame_interval=0.005"]
 
 

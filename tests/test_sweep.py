@@ -21,12 +21,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear import sweep as sw
 from simshear.errors import ConfigError
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY = str(ROOT / "configs" / "tiny.yaml")
 SHORT = ["--set", "shear.target_shear_strain=0.02", "--set", "output.frame_strains=[0.0,0.02]"]
 GRID = ["-g", "shear.friction=0.3,0.5", "-g", "shear.normal_stress=100e3,130e3", "--seeds", "2"]

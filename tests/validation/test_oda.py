@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear.analysis.boundary import boundary_stress
@@ -30,7 +31,7 @@ def runs(tmp_path_factory):
     out = {}
     for name in ("dense", "loose"):
         path = tmp_path_factory.mktemp(name) / f"{name}.h5"
-        SimpleShear(cfgmod.load(f"configs/oda_{name}.yaml"), path).run()
+        SimpleShear(cfgmod.load(ROOT / f"configs/oda_{name}.yaml"), path).run()
         out[name] = read_run(path)
     return out
 
