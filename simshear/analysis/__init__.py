@@ -13,6 +13,20 @@ Modules (one concept each):
 - ``claims``         the paper's findings tested on one run
 - ``ensemble``       mean, standard error and claim fractions over realisations; mean curves
 - ``figures``        matplotlib figures over plain arrays (Figs 4, 5, 7-13)
+- ``inertial``       the inertial number of a shear and the quasi-static bound
+
+The analysis of run files (``simshear analyze``), one role each:
+
+- ``spec``              what the analysis knows of each scene (walls, measurement circle, figures)
+- ``options``           the command-line options and their allowed values
+- ``runs``              reading a run file: label, status, observables, the frames' fabric
+- ``series``            the series table, one function per group of columns; series.csv
+- ``stress_dilatancy``  the four stress-dilatancy variants of a run (Eqs 21, 22)
+- ``summary``           the typed summary of a run (summary.json)
+- ``run_figures``       one function per figure of analysed runs and ensembles
+- ``printout``          the lines printed by ``simshear analyze``
+- ``report``            orchestration: :func:`report.analyze_runs` reads, computes and writes
+- ``sweep``             the analysis of a sweep directory
 
 Conventions used everywhere (see each module for the derivations):
 
@@ -21,7 +35,8 @@ Conventions used everywhere (see each module for the derivations):
   is ``(-sin theta, cos theta)``; functions take and return radians, result objects also offer degrees;
 - principal directions are axial (period pi) and are wrapped to (-pi/2, pi/2].
 
-``figures`` imports matplotlib and is not imported here, so the numerical modules stay light.
+``figures`` and ``run_figures`` import matplotlib, the run-file modules h5py: they are not imported here,
+so the numerical modules stay light.
 """
 
 from simshear.analysis import (

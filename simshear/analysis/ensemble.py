@@ -3,7 +3,7 @@ same setting), so that a finding can be told from chaos.
 
 A DEM shear test is chaotic: the peak strain, the peak q/p and the non-coaxiality scatter from seed to
 seed by more than many of the differences the paper discusses. Given the per-run summaries (the dicts
-of :func:`simshear.analysis.report.summarize`) and series tables of R realisations,
+of :func:`simshear.analysis.summary.summarize`) and series tables of R realisations,
 :func:`ensemble_statistics` returns
 
 - ``scalars``: for every numeric leaf of the summaries (dotted keys, e.g. ``initial_state.k0_circle``,

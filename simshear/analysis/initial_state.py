@@ -4,7 +4,7 @@ The paper's specimen was loaded one-dimensionally ("no lateral expansion"), so i
 (sigma_xx / sigma_yy < 1) with contact normals concentrated on the vertical (its Fig 7a). Whether a run
 starts like that decides whether it can show the paper's non-coaxiality at all, so every analysis
 reports it. Nothing here depends on how the specimen was prepared: it reads the first record of the
-shear (gamma = 0) from the series table that :func:`simshear.analysis.report.series_table` built, where
+shear (gamma = 0) from the series table that :func:`simshear.analysis.series.series_table` built, where
 every quantity is computed once:
 
 - K0 in the measurement circle: sigma_xx / sigma_yy of the circle stress (``k0_circle``);

@@ -30,9 +30,9 @@ from simshear.analysis.spec import Walls, analysis_spec
 from simshear.analysis.stress_dilatancy import circle_strain_increments, dilatancy_columns, elastic_moduli
 from simshear.analysis.stress_fabric import stress_ratio_eq14, stress_ratio_eq16, stress_ratio_vector
 from simshear.analysis.tensors import (
+    friction_angle,
     major_direction,
     mean_stress,
-    mobilised_friction_angle,
     non_coaxiality,
     stress_ratio,
 )
@@ -142,7 +142,8 @@ def _strain_columns(obs, d_boundary) -> dict[str, np.ndarray]:
 
 
 def _circle_stress_columns(sigma) -> dict[str, np.ndarray]:
-    """p, q [Pa], q/p = sin phi, phi [rad] (Eqs 1, 2, 15), sigma_xx, sigma_yy [Pa] and K0 of the circle."""
+    """p, q [Pa], q/p = sin phi, phi [rad] (Eqs 1, 2, 15; q/p computed once), sigma_xx, sigma_yy [Pa] and
+    K0 of the circle."""
     p = mean_stress(sigma)
     qp = stress_ratio(sigma)
     return {
@@ -150,7 +151,7 @@ def _circle_stress_columns(sigma) -> dict[str, np.ndarray]:
         "q": qp * p,
         "stress_ratio": qp,
         "sin_phi": qp,
-        "phi_mobilised": mobilised_friction_angle(sigma),
+        "phi_mobilised": friction_angle(qp),
         "sigma_xx_circle": sigma[:, 0, 0],
         "sigma_yy_circle": sigma[:, 1, 1],
         "k0_circle": _ratio(sigma[:, 0, 0], sigma[:, 1, 1]),

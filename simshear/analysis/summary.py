@@ -84,6 +84,7 @@ class PeakSummary:
 
     @classmethod
     def of(cls, table: SeriesTable) -> PeakSummary:
+        """Both curves' peaks (:func:`simshear.analysis.peaks.find_peaks`) over the table's gamma."""
         g = table["shear_strain"]
         return cls(find_peaks(g, table["stress_ratio"]), find_peaks(g, table["boundary_stress_ratio"]))
 
@@ -122,6 +123,7 @@ class StressFabricSummary:
 
     @classmethod
     def of(cls, table: SeriesTable) -> StressFabricSummary:
+        """The errors over the records where both values are finite."""
         c, qp = table.columns, table["stress_ratio"]
 
         def mean_error(col):
@@ -133,6 +135,7 @@ class StressFabricSummary:
         )  # fmt: skip
 
     def as_dict(self) -> dict[str, float]:
+        """The summary's five top-level keys."""
         return dataclasses.asdict(self)
 
 
@@ -155,6 +158,7 @@ class DilatancySummary:
 
     @classmethod
     def of(cls, table: SeriesTable) -> DilatancySummary:
+        """From the table's stress-dilatancy columns and meta (:func:`stress_dilatancy.dilatancy_columns`)."""
         c, m = table.columns, table.meta
         rate, gamma = c["dilatancy_rate"], c["shear_strain"]
         later = gamma >= m["dilatancy_compare_from_gamma"]
@@ -215,10 +219,12 @@ class FabricSource:
 
     @classmethod
     def of(cls, table: SeriesTable) -> FabricSource:
+        """From the table's meta."""
         m = table.meta
         return cls(m["fabric_source"], m["region"], m["estimator"], m["bins_deg"])
 
     def as_dict(self) -> dict[str, Any]:
+        """The ``fabric`` block."""
         return dataclasses.asdict(self)
 
 
@@ -272,6 +278,7 @@ class RunSummary:
     claims: dict[str, dict] | None = None
 
     def as_dict(self) -> dict[str, Any]:
+        """summary.json of the run, keys in the order of the file (``output`` is added on writing)."""
         out: dict[str, Any] = {
             "run": self.run,
             "file": self.file,
@@ -358,6 +365,7 @@ class ObservablesSummary:
     energy_balance_error: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
+        """summary.json of the run (``output`` is added on writing)."""
         out = {
             "run": self.run, "file": self.file, "scene": self.scene, "status": self.status,
             "records": self.records,

@@ -30,6 +30,7 @@ __all__ = [
     "Principal",
     "as_tensor",
     "deviator_magnitude",
+    "friction_angle",
     "major_direction",
     "mean_stress",
     "mobilised_friction_angle",
@@ -76,14 +77,20 @@ def stress_ratio(s) -> np.ndarray:
         return np.where(p != 0.0, q / np.where(p != 0.0, p, 1.0), np.nan)
 
 
+def friction_angle(ratio) -> np.ndarray:
+    """phi [rad] with sin(phi) = q/p (Eq 15) from a stress ratio q/p (...) already computed; NaN where
+    q/p is outside [0, 1] (tension or p == 0)."""
+    r = np.asarray(ratio, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where((r >= 0) & (r <= 1), np.arcsin(np.clip(r, 0.0, 1.0)), np.nan)
+
+
 def mobilised_friction_angle(s) -> np.ndarray:
     """Mobilised friction angle phi [rad] with sin(phi) = q/p = (s1 - s2)/(s1 + s2) (Eq 15).
 
     NaN where q/p is outside [0, 1] (tension or p == 0).
     """
-    r = stress_ratio(s)
-    with np.errstate(invalid="ignore"):
-        return np.where((r >= 0) & (r <= 1), np.arcsin(np.clip(r, 0.0, 1.0)), np.nan)
+    return friction_angle(stress_ratio(s))
 
 
 def wrap_axial(angle) -> np.ndarray:
