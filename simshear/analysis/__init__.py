@@ -22,6 +22,7 @@ The analysis of run files (``simshear analyze``), one role each:
 - ``runs``              reading a run file: label, status, observables, the frames' fabric
 - ``series``            the series table, one function per group of columns; series.csv
 - ``stress_dilatancy``  the four stress-dilatancy variants of a run (Eqs 21, 22)
+- ``roses``             the rose-diagram frames and their fits (Figs 7-9, Eqs 3-8)
 - ``summary``           the typed summary of a run (summary.json)
 - ``run_figures``       one function per figure of analysed runs and ensembles
 - ``printout``          the lines printed by ``simshear analyze``

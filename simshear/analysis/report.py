@@ -3,7 +3,7 @@
 This is what ``simshear analyze | fabric | qp | dilatancy`` run; each command is one call of
 :func:`analyze_runs`. This module only orchestrates: read each run (``runs``), build its series table
 (``series``: strains, stresses, fabric Eqs 3-8, Eqs 14, 16, the stress-dilatancy variants of Eqs 21, 22
-in ``stress_dilatancy``), choose the rose-diagram frames, summarise it (``summary``, with ``peaks``,
+in ``stress_dilatancy``), choose the rose-diagram frames (``roses``), summarise it (``summary``, with ``peaks``,
 ``claims``, ``inertial``), group realisations (``ensemble``), write the files and the figures
 (``run_figures`` over ``figures``) and print (``printout``). What applies to a scene (walls, circle,
 figures) comes from :func:`simshear.analysis.spec.analysis_spec`; the options from ``options``.
@@ -52,6 +52,7 @@ from simshear.analysis.options import (
     parse_options,
 )
 from simshear.analysis.printout import ensemble_lines, run_lines
+from simshear.analysis.roses import MIN_FIT_CONTACTS, rose_diagrams
 from simshear.analysis.runs import (
     fabric_frames,
     frame_fabric,
@@ -59,7 +60,6 @@ from simshear.analysis.runs import (
     reading,
     run_label,
     run_status,
-    safe_frame_fabric,
     select_frames,
 )
 from simshear.analysis.series import (
@@ -117,11 +117,6 @@ __all__ = [
     "write_series_csv",
 ]
 
-#: a Fourier fit of the contact normals from M contacts has a standard error of about sqrt(2 / M) in
-#: a (each normal contributes cos 2 theta, variance 1/2, and a = 2 <cos 2(theta - theta_a)>): below
-#: 50 contacts that is 0.2 or more, the size of the anisotropy itself, and the fit is flagged; a > 1
-#: is no distribution at all (E(theta) = (1 + a cos 2(theta - theta_a)) / 2 pi turns negative)
-MIN_FIT_CONTACTS = 50
 _finite = json_ready  # the name simshear.sweep imports
 
 
@@ -184,51 +179,6 @@ def _observables_analysis(run) -> RunAnalysis:
     )
 
 
-def _rose_entry(table: SeriesTable, req: float, k: int, got: float, fab, notes: list[str]) -> dict[str, Any]:
-    """The summary's entry for one rose-diagram strain: the frame used, both estimators' anisotropies
-    there, theta_sigma and q/p at the nearest record, and a warning for an unreliable fit."""
-    entry: dict[str, Any] = {"requested_strain": req, "frame": k, "shear_strain": got}
-    if abs(got - req) > 2e-3:
-        entry["note"] = f"no frame at gamma = {req:g}; the nearest is at {got:.4g}"
-        notes.append(f"--strains {req:g}: no frame there, using the nearest at gamma = {got:.4g}")
-    if fab is None:
-        entry["note"] = "no contacts in the frame"
-        return entry
-    entry["n_contacts"] = fab.n_contacts
-    a_fit = fab.estimator("binned").a
-    if fab.n_contacts < MIN_FIT_CONTACTS or not a_fit <= 1.0:
-        entry["warning"] = (
-            f"unreliable fit: {fab.n_contacts} contacts (at least {MIN_FIT_CONTACTS} wanted), a = {a_fit:.3g}"
-            + (" > 1 is no distribution" if a_fit > 1.0 else "")
-        )
-        notes.append(f"gamma = {got:.4g}: {entry['warning']}")
-    for est in ESTIMATORS:
-        an = fab.estimator(est)
-        entry[est] = {
-            "a": an.a, "theta_a_deg": an.theta_a_deg, "a_n": an.a_n, "theta_n_deg": an.theta_n_deg,
-            "a_t": an.a_t, "theta_t_deg": an.theta_t_deg, "f0": an.f0, "residual_E": an.residual_E,
-            "residual_fn": an.residual_fn, "residual_ft": an.residual_ft,
-        }  # fmt: skip
-    if table.n_rows:
-        i = int(np.argmin(np.abs(table["shear_strain"] - got)))
-        entry["theta_sigma_deg"] = float(np.degrees(table["theta_sigma"][i]))
-        entry["stress_ratio"] = float(table["stress_ratio"][i])
-    return entry
-
-
-def _roses(run, table, frames, strains, bins, region, notes):
-    """The rose-diagram strains: ([summary entry per requested strain], [(requested, frame, strain,
-    FabricResult)] per distinct frame with contacts), at the nearest frame."""
-    roses, rose_fabrics, used = [], [], set()
-    for req, k, got in select_frames(run.frame_strains(), strains):
-        fab = frames[k][2] if frames is not None else safe_frame_fabric(run, k, bins, region)
-        roses.append(_rose_entry(table, req, k, got, fab, notes))
-        if fab is not None and k not in used:
-            rose_fabrics.append((req, k, got, fab))
-            used.add(k)
-    return roses, rose_fabrics
-
-
 def _shear_analysis(run, strains, bins, region, estimator) -> RunAnalysis:
     """A sheared specimen: series table, rose-diagram fabrics and summary."""
     frames = None
@@ -236,7 +186,7 @@ def _shear_analysis(run, strains, bins, region, estimator) -> RunAnalysis:
         frames = fabric_frames(run, bins, region)
     table = series_table(run, region, estimator, bins, frames=frames)
     notes = list(table.notes)
-    roses, rose_fabrics = _roses(run, table, frames, strains, bins, region, notes)
+    roses, rose_fabrics = rose_diagrams(run, table, frames, strains, bins, region, notes)
     if "a" in table and np.any(np.asarray(table["a"]) > 1.0):
         k = int(np.argmax(np.asarray(table["a"]) > 1.0))
         notes.append(
