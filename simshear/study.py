@@ -52,13 +52,12 @@ import sys
 import time as wallclock
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from simshear import config as cfgmod
-from simshear.analysis.report import QUASI_STATIC_I, run_inertial_number
+from simshear.analysis.inertial import QUASI_STATIC_I, shear_inertial_number
 from simshear.analysis.tensors import mean_stress, stress_ratio
 from simshear.config import SimpleShearConfig
 from simshear.errors import ConfigError, Interrupted, SimshearError
@@ -243,11 +242,12 @@ def outputs(series: dict[str, np.ndarray], cfg: SimpleShearConfig, end_strain: f
         a_peak=float(c.a[k]),
         gamma_max=float(c.gamma[-1]),
     )
-    # the analysis's inertial number of the shear (mean rate, mean diameter of the config's disks, mean
-    # stress in the circle): one formula for the run summary, `simshear analyze` and the study
-    shear = SimpleNamespace(config=cfg, n_frames=0)
+    sp = cfg.specimen
+    d_mean = 2.0 * sum(r * n for r, n in zip(sp.radii, sp.counts, strict=True)) / sp.n_particles
     p = mean_stress(series["stress"])
-    o.inertial_number = run_inertial_number(shear, series["shear_strain"], series["time"], p)["I"]
+    o.inertial_number = shear_inertial_number(
+        series["shear_strain"], series["time"], p, d_mean, cfg.material.density
+    )["I"]
     return o
 
 

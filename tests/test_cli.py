@@ -6,8 +6,11 @@ import subprocess
 import sys
 
 import pytest
+from conftest import ROOT
 
 from simshear.cli import main
+
+DENSE = str(ROOT / "configs/oda_dense.yaml")
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -17,7 +20,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
 
 
 def test_validate_prints_resolved_config_and_derived_figures(capsys):
-    assert main(["validate", "configs/oda_dense.yaml", "--set", "shear.friction=0.3"]) == 0
+    assert main(["validate", DENSE, "--set", "shear.friction=0.3"]) == 0
     out = capsys.readouterr().out
     assert "friction: 0.3" in out
     assert "critical timestep" in out and "timestep used" in out
@@ -55,7 +58,7 @@ CASES = [
 @pytest.mark.parametrize("command", ["validate", "run"])
 def test_bad_input_exits_2_without_traceback(tmp_path, case, text, args, key, command):
     if text is None:
-        path = "configs/oda_dense.yaml"
+        path = DENSE
     elif text == "MISSING":
         path = str(tmp_path / "nope.yaml")
     else:
@@ -74,12 +77,62 @@ def test_bad_input_exits_2_without_traceback(tmp_path, case, text, args, key, co
 
 
 def test_usage_errors_exit_2():
-    for args in (["validate"], ["nonsense"], ["validate", "configs/oda_dense.yaml", "--frobnicate"]):
+    for args in (["validate"], ["nonsense"], ["validate", DENSE, "--frobnicate"]):
         res = run_cli(*args)
         assert res.returncode == 2, (args, res.stderr)
         assert "Traceback" not in res.stderr
 
 
 def test_debug_shows_traceback():
-    res = run_cli("--debug", "validate", "configs/oda_dense.yaml", "--set", "material.kn=-1")
+    res = run_cli("--debug", "validate", DENSE, "--set", "material.kn=-1")
     assert res.returncode != 0 and "Traceback" in res.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# The analysis options are typer choices: a bad value is typer's "Invalid value", exit 2
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "choices"),
+    [
+        ("--region", "box", "'circle', 'all'"),
+        ("--format", "jpg", "'png', 'pdf', 'svg'"),
+        ("--bins", "7", "1, 2, 3, 4, 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"),
+    ],
+)
+@pytest.mark.parametrize("command", ["analyze", "fabric", "qp", "dilatancy"])
+def test_analyze_option_choices_are_refused_by_typer(tmp_path, capsys, command, option, value, choices):
+    rc = main([command, str(tmp_path / "whatever.h5"), option, value])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert f"Invalid value for '{option}'" in err and f"'{value}' is not one of {choices}" in err
+    assert "Traceback" not in err
+
+
+def test_analyze_option_choices_accept_what_they_accepted(tmp_path, monkeypatch):
+    """Case and a leading dot in --format, any width 180/n in --bins (7.5, 10.0), and the defaults."""
+    import simshear.cli as cli
+
+    seen = []
+    monkeypatch.setattr(cli, "_analyze", lambda *args: seen.append(args))
+    run = str(tmp_path / "r.h5")
+    args = ["--format", "PNG", "--format", ".pdf", "--format", "svg", "--bins", "7.5", "--region", "all"]
+    assert main(["analyze", run, *args]) == 0
+    assert main(["analyze", run, "--bins", "10.0"]) == 0
+    assert main(["fabric", run]) == 0
+    (_, _, _, _, bins, region, fmt), (*_, bins2, _, _), (*_, bins3, region3, fmt3) = seen
+    assert (bins, region, fmt) == (7.5, "all", ["png", "pdf", "svg"])
+    assert bins2 == 10.0 and (bins3, region3, fmt3) == (10.0, "circle", None)
+
+
+def test_analyze_option_choices_are_those_of_the_library():
+    import typing
+
+    import simshear.cli as cli
+    from simshear.analysis import options
+
+    assert typing.get_args(cli.Region) == options.REGIONS
+    assert cli.FORMAT_CHOICES == options.FORMATS
+    assert cli.BIN_CHOICES == options.BIN_CHOICES
+    assert all(options.bin_width(180 / n) == 180 / n for n in range(3, 181))
+    assert options.bin_width(0.5) is None and options.bin_width(7) is None
