@@ -1,7 +1,7 @@
 """What the analysis knows about each scene: its walls, its measurement circle, its figures and summary.
 
 The analysis code never tests a scene's name itself: it asks :func:`analysis_spec` for the scene of a
-run file and reads the answer, a frozen :class:`AnalysisSpec`. This is the one place that knows
+run file and reads the answer, a frozen :class:`AnalysisSpec`. For example
 
 - the simple-shear scene (``simshear.scenes.simple_shear``): four walls, bottom 0, left 1, right 2,
   top 3 (the order of its ``wall_force`` (T, 4, 2) series and of the frames' walls), a measurement circle
@@ -9,13 +9,14 @@ run file and reads the answer, a frozen :class:`AnalysisSpec`. This is the one p
 - the particles scene (``simshear.scenes.particles``): free disks and the user's walls, no shear, no
   circle: only its observables, as series.csv, and a short summary.
 
-A scene registry (``simshear.scenes.registry``) will later be the source of these facts; callers keep
-calling :func:`analysis_spec`.
+The facts come from the scene registry (``simshear.scenes.registry``: each scene's ``AnalysisFacts``);
+this module turns them into what the analysis code reads.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 from simshear.errors import RunFileError
 
@@ -70,51 +71,57 @@ class AnalysisSpec:
         return tuple(stem for part, stems in self.figures if part in parts for stem in stems)
 
 
-_SPECS = {
-    "simple_shear": AnalysisSpec(
-        scene="simple_shear",
-        shear=True,
-        walls=Walls(bottom=0, left=1, right=2, top=3, count=4),
-        measurement_circle=True,
-        figures=tuple(FIGURES.items()),
-        summary_sections=(
-            "status",
-            "initial_state",
-            "peaks",
-            "critical_state",
-            "stress_fabric",
-            "dilatancy",
-            "fabric",
-            "at_strains",
-            "sources",
-            "notes",
-            "claims",
-            "energy_balance",
-            "inertial_number",
-        ),
-    ),  # fmt: skip
-    "particles": AnalysisSpec(
-        scene="particles",
-        shear=False,
-        walls=None,
-        measurement_circle=False,
-        figures=(),
-        summary_sections=("status", "observables", "energy_balance"),
-    ),
-}
+_SHEAR_SECTIONS = (
+    "status",
+    "initial_state",
+    "peaks",
+    "critical_state",
+    "stress_fabric",
+    "dilatancy",
+    "fabric",
+    "at_strains",
+    "sources",
+    "notes",
+    "claims",
+    "energy_balance",
+    "inertial_number",
+)
+_OBSERVABLE_SECTIONS = ("status", "observables", "energy_balance")
 
 
 def known_scenes() -> tuple[str, ...]:
-    """The scenes :func:`analysis_spec` knows."""
-    return tuple(_SPECS)
+    """The scenes :func:`analysis_spec` knows (those of the scene registry)."""
+    from simshear.scenes import registry
+
+    return tuple(registry.names())
 
 
 def analysis_spec(scene: str) -> AnalysisSpec:
-    """The :class:`AnalysisSpec` of ``scene``; :class:`RunFileError` naming the scene (and the known
-    ones) for a scene the analysis does not know."""
-    try:
-        return _SPECS[scene]
-    except (KeyError, TypeError):
-        raise RunFileError(
-            f"scene {scene!r}: the analysis does not know it; known scenes: {', '.join(_SPECS)}"
-        ) from None
+    """The :class:`AnalysisSpec` of ``scene``, from what its registry entry says the analysis may use
+    (``simshear.scenes.registry.AnalysisFacts``); :class:`RunFileError` naming the scene (and the known
+    ones) for a scene that is not registered."""
+    if not isinstance(scene, str):
+        raise RunFileError(f"scene {scene!r}: not a scene name; known scenes: {', '.join(known_scenes())}")
+    return _spec(scene)
+
+
+@cache
+def _spec(scene: str) -> AnalysisSpec:
+    from simshear.scenes import registry
+
+    facts = registry.get(scene).analysis
+    index = {w.name: w.index for w in facts.walls}
+    walls = None
+    if {"bottom", "left", "right", "top"} <= set(index):
+        walls = Walls(index["bottom"], index["left"], index["right"], index["top"], count=len(facts.walls))
+    figures = tuple(
+        (part, tuple(stem for stem in stems if stem in facts.figures)) for part, stems in FIGURES.items()
+    )
+    return AnalysisSpec(
+        scene=scene,
+        shear=facts.shear,
+        walls=walls,
+        measurement_circle=facts.circle,
+        figures=tuple((part, stems) for part, stems in figures if stems),
+        summary_sections=_SHEAR_SECTIONS if facts.shear else _OBSERVABLE_SECTIONS,
+    )

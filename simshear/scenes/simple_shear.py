@@ -825,7 +825,7 @@ SCENE = Scene(
             "fig12_stress_fabric",
             "fig13_stress_dilatancy",
             "fig13b_dilatancy_error_vs_M",
-            "specimen",
+            "specimen_gamma",
         ),
     ),
     first_stage="the shear stage",
