@@ -152,14 +152,8 @@ class Engine:
         self.walls = walls
         self._derive_inverse()
 
-        self.dt_crit = critical_timestep(
-            self.particles.mass,
-            self.particles.inertia,
-            self.particles.radius,
-            max(self.kn_pp, self.kn_pw),
-            max(self.ks_pp, self.ks_pw),
-            n_contacts,
-            self.particles.fixed,
+        self.dt_crit = self.stability_limit(
+            self.particles, self.kn_pp, self.ks_pp, self.kn_pw, self.ks_pw, n_contacts
         )
         self.dt = self._choose_dt(dt, dt_factor)
 
