@@ -51,33 +51,16 @@ def integrate_one(fx, fy, mz, vx, vy, w, m, im, iI, alpha, gx, gy, gravity, dt):
 
 
 @njit(**JIT_INLINE)
-def advance_row(i, fx, fy, mz, vx, vy, w, b, x_build, alpha, gx, gy, gravity, dt):
-    """Update particle i of b (`Bodies`) by one step from its complete contact force fx, fy N and moment
-    mz N m (v, omega at t - dt/2 given as vx, vy, w): stores force (with gravity) and moment for the
-    next step's dashpot estimate, the new velocities and positions, and clears its accumulator.
-    Returns (gravity work J, damping dissipation J, squared displacement since the last list build m^2)."""
-    fx, fy, vxn, vyn, wn, wg, wd = integrate_one(
-        fx, fy, mz, vx, vy, w, b.mass[i], b.invm[i], b.invI[i], alpha, gx, gy, gravity, dt
-    )
-    pos = b.pos
-    b.force[i, 0] = fx
-    b.force[i, 1] = fy
-    b.moment[i] = mz
-    b.vel[i, 0] = vxn
-    b.vel[i, 1] = vyn
-    b.omg[i] = wn
-    xn = pos[i, 0] + vxn * dt
-    yn = pos[i, 1] + vyn * dt
-    pos[i, 0] = xn
-    pos[i, 1] = yn
-    b.rot[i] += wn * dt
-    ex = xn - x_build[i, 0]
-    ey = yn - x_build[i, 1]
-    acc = b.acc
-    acc[i, 0] = 0.0
-    acc[i, 1] = 0.0
-    acc[i, 2] = 0.0
-    return wg, wd, ex * ex + ey * ey
+def advance_one(fx, fy, mz, vx, vy, w, x, y, xb, yb, m, im, iI, alpha, gx, gy, gravity, dt):
+    """`integrate_one` and the position update of one particle, scalars only: (x, y) m at t, (xb, yb) m
+    its position at the last list build. Returns (fx, fy with gravity N, vx, vy, w at t + dt/2, x, y at
+    t + dt, gravity work J, damping dissipation J, squared displacement since the build m^2)."""
+    fx, fy, vxn, vyn, wn, wg, wd = integrate_one(fx, fy, mz, vx, vy, w, m, im, iI, alpha, gx, gy, gravity, dt)
+    xn = x + vxn * dt
+    yn = y + vyn * dt
+    ex = xn - xb
+    ey = yn - yb
+    return fx, fy, vxn, vyn, wn, xn, yn, wg, wd, ex * ex + ey * ey
 
 
 def critical_timestep(mass, inertia, radius, kn, ks, n_contacts: int = 6, fixed=None) -> float:

@@ -18,9 +18,6 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
-
-from simshear.core.flags import JIT_INLINE
 
 #: particles, internal order: pos (N, 2) m, vel (N, 2) m/s at t - dt/2, rot (N,) rad, omg (N,) rad/s,
 #: rad (N,) m, mass (N,) kg, invm (N,) 1/kg and invI (N,) 1/(kg m^2) (0 for fixed particles),
@@ -107,17 +104,3 @@ def records(capacity: int) -> Records:
         np.empty(c, np.bool_),
         np.empty(c),
     )
-
-
-@njit(**JIT_INLINE)
-def law_pp(prm):
-    """The particle-particle law's parameters from a PARAMS array."""
-    p = prm[0]
-    return Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp)
-
-
-@njit(**JIT_INLINE)
-def law_pw(prm):
-    """The particle-wall law's parameters from a PARAMS array."""
-    p = prm[0]
-    return Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw)

@@ -35,8 +35,8 @@ import numpy as np
 from numba import njit, prange
 
 from simshear.core import GHOST_GROW, OUT_OF_BOUNDS
-from simshear.core.flags import JIT, JIT_INLINE, JIT_PAR
-from simshear.core.layout import law_pp, law_pw
+from simshear.core.flags import JIT, JIT_PAR
+from simshear.core.layout import Law
 from simshear.core.neighbors import rebuild, rebuild_par
 from simshear.core.pairs import advance_rows, pair_sweep
 from simshear.core.walls import move_walls, wall_sweep, zero_wall_records
@@ -46,7 +46,7 @@ _T_FRICTION, _T_DASHPOT, _T_GRAVITY, _T_DAMPING, _T_DISP2 = 0, 1, 2, 3, 4
 _NTALLY = 5
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def _bbox_ok(pos, prm):
     p = prm[0]
     for i in range(pos.shape[0]):
@@ -57,7 +57,7 @@ def _bbox_ok(pos, prm):
     return True
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def _wall_max(wdisp):
     m = 0.0
     for k in range(wdisp.shape[0]):
@@ -65,7 +65,7 @@ def _wall_max(wdisp):
     return m
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def _rebuilt(result, b, prm, ctr):
     """Book a rebuild's (status, slots, wall capacity): 0 if the lists are valid and every particle is
     inside the bounding box, else the status to stop with (the Engine grows the lists on overflow)."""
@@ -117,7 +117,7 @@ def _wall_chunks(wc_p, nwc, bounds, cb):
     cb[nch] = nwc
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def _chunk_step(
     c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
 ):
@@ -143,7 +143,7 @@ def _chunk_step(
         wm = wrec_m[c]
         wn = wrec_n[c]
         zero_wall_records(wf, wm, wn)
-        law = law_pw(prm)
+        law = Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw)
         df, dd, st, mw, e_el = wall_sweep(
             cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0
         )
@@ -151,7 +151,7 @@ def _chunk_step(
         e_v += dd
     else:
         mw, e_el = zero, 0.0
-    i0, i1, law = bounds[c], bounds[c + 1], law_pp(prm)
+    i0, i1, law = bounds[c], bounds[c + 1], Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp)
     e_f, e_v, e_g, e_d, st2, d2, m, e_el = pair_sweep(
         i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_el
     )
@@ -164,10 +164,13 @@ def _chunk_step(
     return mw, m, e_el
 
 
-@njit(**JIT_INLINE)
-def _reduce_chunks(bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, flags):
-    """After the chunks of a step: add up the wall records, ghost forces and tallies. Returns (status,
-    max squared displacement m^2, friction, dashpot, gravity work, damping J per m)."""
+@njit(**JIT)
+def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr):
+    """After the chunks of a step: add up the wall records, ghost forces and tallies, advance the rows
+    that received ghost forces (parallel step only), book the energy terms, move the walls, advance the
+    clock and flag a rebuild if a particle (or a particle and a wall) moved too far since the last
+    build. Returns the step's status."""
+    p = prm[0]
     nchunk = bounds.shape[0] - 1
     nw = w.p0.shape[0]
     acc = b.acc
@@ -198,20 +201,18 @@ def _reduce_chunks(bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, fla
         dmax2 = max(dmax2, tally[c, _T_DISP2])
         if flags[c] != 0:
             status = flags[c]
-    return status, dmax2, e_f, e_v, e_g, e_d
-
-
-@njit(**JIT_INLINE)
-def _end_step(status, dmax2, e_f, e_v, e_g, e_d, h, w, prm, energy, ctr):
-    """Book the step's energy terms, move the walls, advance the clock and flag a rebuild if a particle
-    (or a particle and a wall) moved too far since the last build. Returns the step's status."""
-    p = prm[0]
+    for c in range(nchunk):  # the rows that received ghost forces, now complete
+        if dfirst[c] > bounds[c]:
+            d2, g, d = advance_rows(bounds[c], dfirst[c], b, h, prm)
+            dmax2 = max(dmax2, d2)
+            e_g += g
+            e_d += d
     en = energy[0]
     en.friction = e_f
     en.dashpot = e_v
     en.gravity_work = e_g
     en.damping = e_d
-    if w.p0.shape[0] > 0:
+    if nw > 0:
         en.boundary_work += move_walls(w, h.wall_disp, p.kn_pw, p.dt)
     k = ctr[0]
     k.time += p.dt
@@ -266,10 +267,9 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
         )
         if record:
             break
-        st, d2, e_f, e_v, e_g, e_d = _reduce_chunks(
-            bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, flags
+        status = _close_step(
+            bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
         )
-        status = _end_step(st, d2, e_f, e_v, e_g, e_d, h, w, prm, energy, ctr)
         done += 1
         if status != 0:
             break
@@ -319,16 +319,9 @@ def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
             _chunk_step(
                 c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
             )
-        st, d2, e_f, e_v, e_g, e_d = _reduce_chunks(
-            bounds, gwin, b, w, ghost, wrec_f, wrec_m, wrec_n, tally, flags
+        status = _close_step(
+            bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
         )
-        for c in range(nchunk):  # the rows that received ghost forces, now complete
-            if dfirst[c] > bounds[c]:
-                dc2, g, d = advance_rows(bounds[c], dfirst[c], b, h, prm)
-                d2 = max(d2, dc2)
-                e_g += g
-                e_d += d
-        status = _end_step(st, d2, e_f, e_v, e_g, e_d, h, w, prm, energy, ctr)
         done += 1
         if status != 0:
             break

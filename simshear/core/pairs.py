@@ -4,7 +4,7 @@ chunk, all rows), the parallel step (one call per chunk) and the contact evaluat
 
 Step mode (empty `Records`). With a half list the force on particle i is complete once row i is done:
 its other contributions come from rows k < i (already added to acc[i]), and no later row reads the
-position or velocity of i. So a row is advanced (`integrate.advance_row`) as soon as it is done, while
+position or velocity of i. So a row is advanced (`integrate.advance_one`) as soon as it is done, while
 it is in cache, except the rows i < d1 that an earlier chunk of a parallel step still reaches: those
 keep their force in acc for the update after the ghost reduction. Forces on partners j >= i1 (outside
 the chunk) go to the chunk's ghost window ghost[c, j - i1]. Rows start from acc[i], which holds the
@@ -21,8 +21,8 @@ import numpy as np
 from numba import njit
 
 from simshear.core.contacts import pair_contact
-from simshear.core.flags import JIT
-from simshear.core.integrate import advance_row
+from simshear.core.flags import JIT, JIT_INLINE
+from simshear.core.integrate import advance_one
 
 
 @njit(**JIT)
@@ -42,9 +42,12 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
     gy = p.gy
     gravity = gx != 0.0 or gy != 0.0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
-    pos, vel, omg, rad = b.pos, b.vel, b.omg, b.rad
+    # every array taken out of its bundle once, here: a bundle's field read inside the loops would cost
+    # a reference count per read
+    pos, vel, rot, omg, rad, mass = b.pos, b.vel, b.rot, b.omg, b.rad, b.mass
     invm, invI, force, moment, acc = b.invm, b.invI, b.force, b.moment, b.acc
     nbr, cnt, ft, xb = h.nbr, h.cnt, h.ft, h.x_build
+    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap = rec
     dmax2 = 0.0
     status = 0
     # unsigned row and neighbour indices: numba then emits no negative-index wraparound on each array
@@ -87,16 +90,16 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 dashpot, dt, adx, ady, awi, awj, sinv,
             )  # fmt: skip
             if record:
-                rec.i[m] = i
-                rec.j[m] = j
-                rec.point[m, 0] = xi + ai * nx
-                rec.point[m, 1] = yi + ai * ny
-                rec.normal[m, 0] = nx
-                rec.normal[m, 1] = ny
-                rec.fn[m] = fn
-                rec.ft[m] = ftc
-                rec.sliding[m] = sl
-                rec.overlap[m] = ov
+                r_i[m] = i
+                r_j[m] = j
+                r_point[m, 0] = xi + ai * nx
+                r_point[m, 1] = yi + ai * ny
+                r_normal[m, 0] = nx
+                r_normal[m, 1] = ny
+                r_fn[m] = fn
+                r_ft[m] = ftc
+                r_sliding[m] = sl
+                r_overlap[m] = ov
                 e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
                 m += 1
                 continue
@@ -124,7 +127,11 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             acc[i, 1] = fy
             acc[i, 2] = mz
             continue
-        wg, wd, d2i = advance_row(i, fx, fy, mz, vxi, vyi, wi, b, xb, alpha, gx, gy, gravity, dt)
+        fx, fy, vxn, vyn, wn, xn, yn, wg, wd, d2i = advance_one(
+            fx, fy, mz, vxi, vyi, wi, xi, yi, xb[i, 0], xb[i, 1], mass[i], invm[i], invI[i], alpha, gx, gy,
+            gravity, dt,
+        )  # fmt: skip
+        _store_row(i, fx, fy, mz, vxn, vyn, wn, xn, yn, dt, pos, vel, rot, omg, force, moment, acc)
         e_g += wg
         e_d += wd
         if d2i > dmax2:
@@ -134,21 +141,43 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
     return e_f, e_v, e_g, e_d, status, dmax2, m, e_el
 
 
+@njit(**JIT_INLINE)
+def _store_row(i, fx, fy, mz, vxn, vyn, wn, xn, yn, dt, pos, vel, rot, omg, force, moment, acc):
+    """Write particle i's advanced state; its force (with gravity) and moment are kept for the next
+    step's dashpot estimate, its accumulator is cleared."""
+    force[i, 0] = fx
+    force[i, 1] = fy
+    moment[i] = mz
+    vel[i, 0] = vxn
+    vel[i, 1] = vyn
+    omg[i] = wn
+    pos[i, 0] = xn
+    pos[i, 1] = yn
+    rot[i] += wn * dt
+    acc[i, 0] = 0.0
+    acc[i, 1] = 0.0
+    acc[i, 2] = 0.0
+
+
 @njit(**JIT)
 def advance_rows(i0, i1, b, h, prm):
     """Advance rows i0..i1-1 from the complete forces in b.acc (the parallel step's deferred rows).
     Returns (max squared displacement since the build m^2, gravity work J, damping J)."""
     p = prm[0]
+    dt = p.dt
     gravity = p.gx != 0.0 or p.gy != 0.0
-    acc, vel, omg, xb = b.acc, b.vel, b.omg, h.x_build
+    pos, vel, rot, omg, mass = b.pos, b.vel, b.rot, b.omg, b.mass
+    invm, invI, force, moment, acc, xb = b.invm, b.invI, b.force, b.moment, b.acc, h.x_build
     dmax2 = 0.0
     e_g = 0.0
     e_d = 0.0
     for i in range(np.uint64(i0), np.uint64(i1)):  # unsigned: see pair_sweep
-        wg, wd, d2i = advance_row(
-            i, acc[i, 0], acc[i, 1], acc[i, 2], vel[i, 0], vel[i, 1], omg[i], b, xb, p.alpha, p.gx, p.gy,
-            gravity, p.dt,
+        mz = acc[i, 2]
+        fx, fy, vxn, vyn, wn, xn, yn, wg, wd, d2i = advance_one(
+            acc[i, 0], acc[i, 1], mz, vel[i, 0], vel[i, 1], omg[i], pos[i, 0], pos[i, 1], xb[i, 0], xb[i, 1],
+            mass[i], invm[i], invI[i], p.alpha, p.gx, p.gy, gravity, dt,
         )  # fmt: skip
+        _store_row(i, fx, fy, mz, vxn, vyn, wn, xn, yn, dt, pos, vel, rot, omg, force, moment, acc)
         e_g += wg
         e_d += wd
         if d2i > dmax2:

@@ -40,28 +40,27 @@ def nearest_point(px, py, ax, ay, bx, by):
 
 
 @njit(**JIT_INLINE)
-def wall_law(i, ov, vn, vt, nx, ny, ai, b, ft_old, law, dashpot, dt):
-    """Contact law of particle i on a wall (infinite mass, no acceleration): the dashpots use the
-    particle velocity at t estimated from the last step's force (see contacts.py). b: `Bodies`,
-    law: `Law`. Returns what `linear_contact` returns."""
+def wall_law(ov, vn, vt, nx, ny, ai, m, im, iI, fx, fy, mz, ft_old, law, dashpot, dt):
+    """Contact law of a particle on a wall (infinite mass, no acceleration), scalars only: the dashpots
+    use the particle velocity at t estimated from its last step's force fx, fy N and moment mz N m
+    (see contacts.py); m kg, im = 1/m, iI = 1/I. Returns what `linear_contact` returns."""
     cn = 0.0
     ct = 0.0
     vnd = vn
     vtd = vt
-    invm = b.invm
-    if dashpot and invm[i] > 0.0:
+    if dashpot and im > 0.0:
         h = 0.5 * dt
-        ax = h * b.force[i, 0] * invm[i]
-        ay = h * b.force[i, 1] * invm[i]
+        ax = h * fx * im
+        ay = h * fy * im
         vnd = vn - (ax * nx + ay * ny)
-        vtd = vt - (ay * nx - ax * ny) - h * b.moment[i] * b.invI[i] * ai
-        sm = dashpot_weight(ov, vnd, dt) * math.sqrt(b.mass[i])
+        vtd = vt - (ay * nx - ax * ny) - h * mz * iI * ai
+        sm = dashpot_weight(ov, vnd, dt) * math.sqrt(m)
         cn = law.cbn * sm
         ct = law.cbt * sm
     return linear_contact(ov, vn, vt, vnd, vtd, ft_old, law.kn, law.ks, law.mu, cn, ct, dt)
 
 
-@njit(**JIT_INLINE)
+@njit(**JIT)
 def zero_wall_records(wforce, wmoment, wncont):
     """Reset the per-wall force (W, 2), moment (W,) and contact count (W,) records."""
     for k in range(wforce.shape[0]):
@@ -86,9 +85,12 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
     ddash = 0.0
     status = 0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
+    # arrays out of their bundles once (a field read inside the loop costs a reference count per read)
     pos, vel, omg, rad, acc = b.pos, b.vel, b.omg, b.rad, b.acc
+    mass, invm, invI, force, moment = b.mass, b.invm, b.invI, b.force, b.moment
     wc_p, wc_w, wc_ft = h.wc_p, h.wc_w, h.wc_ft
     p0, p1, wvel, womg, pivot = w.p0, w.p1, w.vel, w.omega, w.pivot
+    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap = rec
     for c in range(c0, c1):
         i = wc_p[c]
         k = wc_w[c]
@@ -120,18 +122,21 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
         dvy = wvel[k, 1] + wz * rx - (vel[i, 1] + omg[i] * ai * nx)
         vn = dvx * nx + dvy * ny
         vt = -dvx * ny + dvy * nx
-        fn, ft, fts, sl, df, dd = wall_law(i, ov, vn, vt, nx, ny, ai, b, wc_ft[c], law, dashpot, dt)
+        fn, ft, fts, sl, df, dd = wall_law(
+            ov, vn, vt, nx, ny, ai, mass[i], invm[i], invI[i], force[i, 0], force[i, 1], moment[i], wc_ft[c],
+            law, dashpot, dt,
+        )  # fmt: skip
         if record:
-            rec.i[m] = i
-            rec.j[m] = -(k + 1)
-            rec.point[m, 0] = cx
-            rec.point[m, 1] = cy
-            rec.normal[m, 0] = nx
-            rec.normal[m, 1] = ny
-            rec.fn[m] = fn
-            rec.ft[m] = ft
-            rec.sliding[m] = sl
-            rec.overlap[m] = ov
+            r_i[m] = i
+            r_j[m] = -(k + 1)
+            r_point[m, 0] = cx
+            r_point[m, 1] = cy
+            r_normal[m, 0] = nx
+            r_normal[m, 1] = ny
+            r_fn[m] = fn
+            r_ft[m] = ft
+            r_sliding[m] = sl
+            r_overlap[m] = ov
             e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
             m += 1
             continue
