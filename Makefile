@@ -13,6 +13,9 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev,dask]'
+	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 10 s), so that
+	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling
+	$(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')"
 	touch $(STAMP)
 
 install: $(STAMP)
