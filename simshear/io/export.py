@@ -36,7 +36,7 @@ import h5py
 import numpy as np
 
 from simshear.errors import MissingExtraError, UsageError
-from simshear.io.frames import require_frames, specimen_corners
+from simshear.io.frames import require_frames, specimen_cell
 from simshear.io.hdf5 import Frame, Run, read_run
 
 __all__ = ["FORMATS", "ExportResult", "export_gsd", "export_run", "export_vtp", "export_xdmf", "gsd_box"]
@@ -336,10 +336,11 @@ def export_xdmf(run: Run, out: Path) -> list[Path]:
 
 def gsd_box(run: Run, fr: Frame) -> tuple[list[float], np.ndarray]:
     """The GSD box [Lx, Ly, Lz, xy, xz, yz] of a frame and its centre (2,) [m]: the specimen's
-    parallelogram for a simple-shear run (Lz = 0, a 2D box), else the bounding box of disks and walls."""
+    parallelogram of a scene with a cell (simple shear: `AnalysisFacts.cell`; Lz = 0, a 2D box), else the
+    bounding box of disks and walls."""
     w = np.asarray(fr.walls, dtype=np.float64)
-    if run.scene == "simple_shear" and w.shape[0] >= 4:
-        c = specimen_corners(w, run.config.specimen.width)
+    c = specimen_cell(run, w) if w.size else None
+    if c is not None:
         lx = float(c[1, 0] - c[0, 0])
         ly = float(c[3, 1] - c[0, 1])
         xy = float((c[3, 0] - c[0, 0]) / ly)  # HOOMD's tilt: a2 = (xy Ly, Ly, 0)

@@ -17,7 +17,7 @@ import numpy as np
 from simshear.errors import RunFileError, UsageError
 from simshear.io.hdf5 import Run
 
-__all__ = ["frame_index", "measurement_circle", "require_frames", "specimen_corners"]
+__all__ = ["frame_index", "measurement_circle", "require_frames", "specimen_cell", "specimen_corners"]
 
 
 def require_frames(run: Run) -> int:
@@ -79,11 +79,28 @@ def specimen_corners(endpoints: np.ndarray, width: float) -> np.ndarray:
     return corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]), float(width))
 
 
+def specimen_cell(run: Run, endpoints: np.ndarray, config=None) -> np.ndarray | None:
+    """The specimen's cell (4, 2) [m] in a frame of `run` (wall end points (W, 2, 2) [m]), as the run's
+    scene defines it (`simshear.scenes.registry.AnalysisFacts.cell`); None for a scene without one.
+    ``config``: ``run.config`` if already parsed."""
+    from simshear.scenes import registry
+
+    cell = registry.get(run.scene).analysis.cell
+    if cell is None:
+        return None
+    return cell(endpoints, run.config if config is None else config)
+
+
 def measurement_circle(run: Run, endpoints: np.ndarray, config=None) -> tuple[np.ndarray, float] | None:
-    """(centre (2,) [m], radius [m]) of the measurement circle in a frame of a simple-shear run: at the
-    specimen's centre, as the scene measures it; None for other scenes. ``config``: ``run.config`` if
-    already parsed (parsing it costs milliseconds, a movie asks once per frame)."""
-    if run.scene != "simple_shear" or np.asarray(endpoints).shape[0] < 4:
+    """(centre (2,) [m], radius [m]) of the measurement circle in a frame: at the centre of the
+    specimen's cell, as the scene measures it; None for scenes without a circle. ``config``:
+    ``run.config`` if already parsed (parsing it costs milliseconds, a movie asks once per frame)."""
+    from simshear.scenes import registry
+
+    if not registry.get(run.scene).analysis.circle:
         return None
     cfg = run.config if config is None else config
-    return specimen_corners(endpoints, cfg.specimen.width).mean(axis=0), float(cfg.measurement.circle_radius)
+    cell = specimen_cell(run, endpoints, cfg)
+    if cell is None:
+        return None
+    return cell.mean(axis=0), float(cfg.measurement.circle_radius)

@@ -86,12 +86,16 @@ class AnalysisFacts:
     walls: the scene's own walls, named (empty when the walls are the user's, as in `particles`);
     circle: a measurement circle exists (`measurement.circle_radius` [m] at the specimen's centre);
     shear: the run records a shear test's series (shear strain, stress, strain rate, fabric) that the
-    paper's analysis (q/p, fabric, dilatancy) needs; figures: the stems of the figures that apply."""
+    paper's analysis (q/p, fabric, dilatancy) needs; figures: the stems of the figures that apply;
+    cell: the specimen's cell in a frame, `cell(endpoints (W, 2, 2) [m], config) -> (4, 2) [m]` corners
+    counterclockwise from bottom-left (the measurement circle sits at its centre; exports use it as the
+    box), or None (pictures and exports then use the bounding box of disks and walls)."""
 
     walls: tuple[Wall, ...] = ()
     circle: bool = False
     shear: bool = False
     figures: tuple[str, ...] = ()
+    cell: Callable[[np.ndarray, Any], np.ndarray] | None = None
 
     def wall(self, name: str) -> int:
         """The index of the wall `name`; KeyError naming the walls there are."""

@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -104,6 +105,12 @@ def specimen_corners(walls: Walls, width: float) -> np.ndarray:
     t = math.tan(side_angle(walls))
     x0 = walls.p0[LEFT, 0]
     return np.array([[x0, 0.0], [x0 + width, 0.0], [x0 + width + h * t, h], [x0 + h * t, h]])
+
+
+def frame_cell(endpoints: np.ndarray, cfg: SimpleShearConfig) -> np.ndarray:
+    """`specimen_corners` of a stored frame: its wall end points (W, 2, 2) [m] and the run's config."""
+    e = np.asarray(endpoints, dtype=np.float64)
+    return specimen_corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]), float(cfg.specimen.width))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -827,6 +834,7 @@ SCENE = Scene(
             "fig13b_dilatancy_error_vs_M",
             "specimen_gamma",
         ),
+        cell=frame_cell,
     ),
     first_stage="the shear stage",
     triggers=_triggers,
