@@ -6,6 +6,8 @@ scene does not need is an error, never silently ignored. NaN and infinities are 
 
 Scenes:
 - `simple_shear`: the paper's Cambridge simple shear test (specimen, consolidation, shear).
+- `biaxial`: the same specimen compressed between four walls, the lateral ones servo-held at a
+  confining stress (the control test of issue 14).
 - `particles`: disks listed explicitly, optional walls and gravity, run for a duration; used by the
   verification tests and for users' own small experiments.
 """
@@ -285,6 +287,45 @@ class ShearOutput(Strict):
     )
 
 
+def check_specimen_geometry(sp: Specimen, walls: Walls, measurement: Measurement) -> None:
+    """The checks every scene of the paper's frame makes of its specimen (ValueError naming the key):
+    a void ratio above Florian's bound, a specimen and its gas that fit the walls, a measurement circle
+    inside the specimen, disks smaller than a quarter of it."""
+    e_min = densest_void_ratio(sp.radii)
+    if sp.void_ratio <= e_min:
+        raise ValueError(
+            f"specimen.void_ratio={sp.void_ratio} is below what any packing of these disks can reach: "
+            f"disks with radii from {min(sp.radii):g} to {max(sp.radii):g} m cover at most "
+            f"{1.0 / (1.0 + e_min):.4f} of the plane (void ratio {e_min:.4f}, Florian's bound); allowed: "
+            f"above {e_min:.4f} (radius expansion reaches about 0.18 with the paper's mix)"
+        )
+    h = sp.height
+    if h >= walls.length:
+        raise ValueError(
+            f"specimen.void_ratio={sp.void_ratio} with these disks needs a height of {h:.4g} m, which does "
+            f"not fit the walls (walls.length={walls.length} m); lower the void ratio or lengthen the walls"
+        )
+    if sp.preparation != "radius_expansion" and sp.gas_height >= walls.length:
+        raise ValueError(
+            f"specimen.gas_area_fraction={sp.gas_area_fraction}: the gas of the '{sp.preparation}' "
+            f"preparation fills {sp.gas_height:.4g} m, more than the walls (walls.length={walls.length} m); "
+            "raise gas_area_fraction (at most 0.75) or lengthen the walls"
+        )
+    r = measurement.circle_radius
+    limit = 0.5 * min(sp.width, h)
+    if r >= limit:
+        raise ValueError(
+            f"measurement.circle_radius={r} m does not fit inside the specimen "
+            f"({sp.width:.4g} m x {h:.4g} m); it must be below {limit:.4g} m"
+        )
+    dmax = 2.0 * max(sp.radii)
+    if dmax >= 0.5 * min(sp.width, h):
+        raise ValueError(
+            f"specimen.radii: the largest disk (diameter {dmax} m) is too large for a "
+            f"{sp.width:.4g} m x {h:.4g} m specimen; disks must be smaller than a quarter of it"
+        )
+
+
 class SimpleShearConfig(Strict):
     scene: Literal["simple_shear"]
     name: str = Field("simple_shear", description="run label (" + NAME_RULE + ")")
@@ -303,45 +344,85 @@ class SimpleShearConfig(Strict):
 
     @model_validator(mode="after")
     def _geometry(self) -> SimpleShearConfig:
-        sp = self.specimen
-        e_min = densest_void_ratio(sp.radii)
-        if sp.void_ratio <= e_min:
-            raise ValueError(
-                f"specimen.void_ratio={sp.void_ratio} is below what any packing of these disks can reach: "
-                f"disks with radii from {min(sp.radii):g} to {max(sp.radii):g} m cover at most "
-                f"{1.0 / (1.0 + e_min):.4f} of the plane (void ratio {e_min:.4f}, Florian's bound); allowed: "
-                f"above {e_min:.4f} (radius expansion reaches about 0.18 with the paper's mix)"
-            )
-        h = sp.height
-        if h >= self.walls.length:
-            raise ValueError(
-                f"specimen.void_ratio={sp.void_ratio} with these disks needs a height of {h:.4g} m, which does "
-                f"not fit the walls (walls.length={self.walls.length} m); lower the void ratio or lengthen the walls"
-            )
-        if sp.preparation != "radius_expansion" and sp.gas_height >= self.walls.length:
-            raise ValueError(
-                f"specimen.gas_area_fraction={sp.gas_area_fraction}: the gas of the '{sp.preparation}' "
-                f"preparation fills {sp.gas_height:.4g} m, more than the walls (walls.length={self.walls.length} m); "
-                "raise gas_area_fraction (at most 0.75) or lengthen the walls"
-            )
-        r = self.measurement.circle_radius
-        limit = 0.5 * min(sp.width, h)
-        if r >= limit:
-            raise ValueError(
-                f"measurement.circle_radius={r} m does not fit inside the specimen "
-                f"({sp.width:.4g} m x {h:.4g} m); it must be below {limit:.4g} m"
-            )
-        dmax = 2.0 * max(sp.radii)
-        if dmax >= 0.5 * min(sp.width, h):
-            raise ValueError(
-                f"specimen.radii: the largest disk (diameter {dmax} m) is too large for a "
-                f"{sp.width:.4g} m x {h:.4g} m specimen; disks must be smaller than a quarter of it"
-            )
+        check_specimen_geometry(self.specimen, self.walls, self.measurement)
         bad = [s for s in self.output.frame_strains if s > self.shear.target_shear_strain]
         if bad:
             raise ValueError(
                 f"output.frame_strains {bad} lie beyond shear.target_shear_strain="
                 f"{self.shear.target_shear_strain}; each must be between 0 and the target"
+            )
+        return self
+
+
+# ---------------------------------------------------------------------------------------------
+# biaxial scene
+
+
+class Compression(Strict):
+    """The biaxial compression stage: the top wall moves down at a constant axial strain rate, the
+    lateral walls are servo-held at the confining stress."""
+
+    friction: NonNegative = Field(0.4, description="interparticle friction while compressing [-]")
+    axial_strain_rate: Positive = Field(
+        0.05,
+        le=10.0,
+        description="axial strain rate: the top wall moves down at this rate x the height at the start "
+        "of the compression [1/s]",
+    )
+    target_axial_strain: float = Field(
+        0.15, gt=0.0, le=0.5, description="stop at this axial strain eps_1 = (h0 - h) / h0 [-]"
+    )
+    confining_stress: Positive = Field(
+        130.0e3,
+        description="stress on the lateral (left, right) walls, held by their servos; the specimen is "
+        "brought to it isotropically (all three moving walls on the servo) before the compression [Pa]",
+    )
+
+
+class BiaxialOutput(ShearOutput):
+    series_interval: float = Field(
+        1.0e-3, gt=0.0, le=0.1, description="record the observables every this much axial strain [-]"
+    )
+    frame_interval: float = Field(
+        0.01,
+        gt=0.0,
+        le=1.0,
+        description="write a full frame (particles and contacts) every this much axial strain [-]",
+    )
+    frame_strains: list[Annotated[float, Field(ge=0.0)]] = Field(
+        [0.0, 0.04, 0.09, 0.13], description="write a frame exactly at each of these axial strains [-]"
+    )
+
+
+class BiaxialConfig(Strict):
+    """A biaxial compression test of the paper's specimen (issue 14): prepared and consolidated as the
+    simple-shear specimen, brought to an isotropic confining stress, then compressed vertically at a
+    constant strain rate with the lateral walls servo-held at that stress (`simshear.scenes.biaxial`)."""
+
+    scene: Literal["biaxial"]
+    name: str = Field("biaxial", description="run label (" + NAME_RULE + ")")
+
+    _name = field_validator("name")(lambda cls, v: _plain_name(v))
+    seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
+    specimen: Specimen = Specimen()
+    walls: Walls = Walls()
+    material: Material = Material()
+    servo: Servo = Servo()
+    consolidation: Consolidation = Consolidation()
+    compression: Compression = Compression()
+    measurement: Measurement = Measurement()
+    output: BiaxialOutput = BiaxialOutput()
+    numerics: Numerics = Numerics()
+
+    @model_validator(mode="after")
+    def _geometry(self) -> BiaxialConfig:
+        check_specimen_geometry(self.specimen, self.walls, self.measurement)
+        target = self.compression.target_axial_strain
+        bad = [s for s in self.output.frame_strains if s > target]
+        if bad:
+            raise ValueError(
+                f"output.frame_strains {bad} lie beyond compression.target_axial_strain={target}; each must "
+                "be between 0 and the target (they are axial strains)"
             )
         return self
 
@@ -414,8 +495,10 @@ class ParticlesConfig(Strict):
 
 #: the config union: one model per scene, tagged by `scene` (a new scene adds its model here, and its
 #: module in simshear/scenes: see simshear.scenes.registry)
-Config = Annotated[SimpleShearConfig | ParticlesConfig, Field(discriminator="scene")]
+Config = Annotated[SimpleShearConfig | ParticlesConfig | BiaxialConfig, Field(discriminator="scene")]
 _adapter: TypeAdapter = TypeAdapter(Config)
+#: a validated config of any scene
+AnyConfig = SimpleShearConfig | ParticlesConfig | BiaxialConfig
 #: scene name -> its config model, from the union
 MODELS: dict[str, type[BaseModel]] = {
     get_args(m.model_fields["scene"].annotation)[0]: m for m in get_args(get_args(Config)[0])
@@ -656,7 +739,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def validate(data: dict[str, Any], source: str | None = None) -> SimpleShearConfig | ParticlesConfig:
+def validate(data: dict[str, Any], source: str | None = None) -> AnyConfig:
     """Validate a raw mapping into a config model; raise ConfigError listing every problem."""
     if not isinstance(data, dict):
         raise ConfigError(f"expected a mapping of keys at the top level, got a {type(data).__name__}", source)
@@ -666,14 +749,14 @@ def validate(data: dict[str, Any], source: str | None = None) -> SimpleShearConf
         raise ConfigError(_problems(err, data), source) from None
 
 
-def load(path: str | Path, overrides: list[str] | None = None) -> SimpleShearConfig | ParticlesConfig:
+def load(path: str | Path, overrides: list[str] | None = None) -> AnyConfig:
     """Load a YAML config file, apply dotted `--set` overrides, validate."""
     data = read_yaml(path)
     apply_overrides(data, overrides or [])
     return validate(data, str(path))
 
 
-def loads(text: str, overrides: list[str] | None = None) -> SimpleShearConfig | ParticlesConfig:
+def loads(text: str, overrides: list[str] | None = None) -> AnyConfig:
     """Like `load`, from YAML text (the resolved config stored in a run file)."""
     data = parse_yaml(text, "config")
     if not isinstance(data, dict):

@@ -57,12 +57,12 @@ import numpy as np
 
 from simshear import measure
 from simshear.config import SimpleShearConfig, densest_void_ratio
-from simshear.core import ENERGY_GROWTH, OVERLAP, NumericalError
+from simshear.core import OVERLAP, NumericalError
 from simshear.driver import AnyOf, At, Driver, Operation, Periodic, ProgressFn
 from simshear.engine import Engine
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import CONTACT_FIELDS
-from simshear.scenes import build_engine
+from simshear.scenes import build_engine, check_energy_growth, overlap_warning
 from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
 from simshear.specimen import mix_radii, place_disks
 from simshear.state import Particles, Walls
@@ -550,29 +550,14 @@ class ShearTest:
         return (float(eng.walls.p0[TOP, 0]) - self.st.x_top0) / height(eng.walls)
 
     def check_record(self, eng: Engine, row: dict[str, Any]) -> None:
-        """Cheap health checks at every record (the kernel checks non-finite values and overlaps itself).
-
-        Energy growing without a source: every joule the integration creates by itself shows up as the
-        error of the energy budget (boundary work = d kinetic + d elastic + dissipation + error), while a
-        stable run keeps it at O(dt^2) of the energy turned over (measured ~1e-4). An error above 10% of
-        the turnover (work, stored and kinetic energy, dissipation, all in magnitude) means the
-        integration is injecting energy: a timestep too large for the stiffness, usually."""
-        keys = ("boundary_work", "gravity_work", "kinetic", "elastic", "friction", "damping", "dashpot")
-        turnover = self.st.elastic0 + sum(abs(float(row[f"energy_{k}"])) for k in keys)
-        if turnover > 0 and abs(row["energy_error"]) > 0.1 * turnover:
-            raise NumericalError(
-                ENERGY_GROWTH,
-                eng.step,
-                f"energy budget error {row['energy_error']:.3g} J/m against {turnover:.3g} J/m turned over",
-            )
+        """Cheap health checks at every record (the kernel checks non-finite values and overlaps itself):
+        energy growing without a source (`simshear.scenes.check_energy_growth`), and a warning, once,
+        for overlaps beyond `numerics.overlap_warning_ratio`."""
+        check_energy_growth(eng.step, row, self.st.elastic0)
         warn_at = self.cfg.numerics.overlap_warning_ratio
         if row["max_overlap_ratio"] > warn_at and not self.st.overlap_warned:
             self.st.overlap_warned = True
-            self.st.warn(
-                f"overlaps reach {row['max_overlap_ratio']:.1%} of the smaller radius at gamma = {self.st.gamma:.4f} "
-                f"(more than numerics.overlap_warning_ratio = {warn_at:.0%}): contacts are soft for this stress; "
-                "raise material.kn or lower the stress"
-            )
+            self.st.warn(overlap_warning(row["max_overlap_ratio"], warn_at, f"gamma = {self.st.gamma:.4f}"))
 
 
 class ShearStage:
