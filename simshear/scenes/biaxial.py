@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -93,6 +94,12 @@ def corners(walls) -> np.ndarray:
     x0, x1 = float(walls.p0[LEFT, 0]), float(walls.p0[RIGHT, 0])
     y0, y1 = float(walls.p0[BOTTOM, 1]), float(walls.p0[TOP, 1])
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+
+
+def frame_cell(endpoints: np.ndarray, cfg) -> np.ndarray:  # noqa: ARG001 (the walls say it all)
+    """`corners` of a stored frame, from its wall end points (W, 2, 2) [m]."""
+    e = np.asarray(endpoints, dtype=np.float64)
+    return corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]))
 
 
 @dataclass
@@ -499,6 +506,7 @@ SCENE = Scene(
             "fig13b_dilatancy_error_vs_M",
             "specimen_gamma",
         ),
+        cell=frame_cell,
     ),
     first_stage="the compression stage",
     summary=_summary,
