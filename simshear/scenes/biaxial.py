@@ -62,10 +62,11 @@ from simshear.scenes.simple_shear import (
     LEFT,
     PLACEMENT_COST_S,
     RIGHT,
+    SPECIMEN_FIGURES,
     TOP,
     ShearTest,
     contact_dict,
-    max_overlap_ratio,
+    specimen_observables,
     unbalanced_ratio,
 )
 
@@ -164,20 +165,8 @@ def wall_stresses(eng: Engine) -> dict[str, float]:
 def observe(eng: Engine, cfg: BiaxialConfig, st: BiaxialState) -> dict[str, Any]:
     """One record of the observables, SI units, compression positive (module docstring)."""
     w = eng.walls
-    p = eng.particles
-    c = contact_dict(eng)
     h, b = height(w), width(w)
-    box = corners(w)
-    centre = box.mean(axis=0)
-    R = cfg.measurement.circle_radius
-    stress = measure.circle_stress(
-        p.pos, p.radius, c["i"], c["j"], c["point"], c["normal"], c["fn"], c["ft"], centre, R
-    )
-    rate = measure.circle_strain_rate(p.pos, p.vel, centre, R)
-    pp = c["j"] >= 0
-    census = measure.contact_census(c["i"], c["j"], c["sliding"], p.n)
-    on_walls = measure.contact_forces(c["normal"][~pp], c["fn"][~pp], c["ft"][~pp])
-    row = {
+    return {
         "shear_strain": st.deviatoric_strain,
         "axial_strain": st.axial_strain,
         "lateral_strain": st.lateral_strain,
@@ -187,31 +176,9 @@ def observe(eng: Engine, cfg: BiaxialConfig, st: BiaxialState) -> dict[str, Any]
         **wall_stresses(eng),
         "top_normal_stress": float(w.force[TOP, 1]) / b,
         "top_shear_stress": -float(w.force[TOP, 0]) / b,
-        "stress": stress.sigma,
-        "strain_rate": rate.strain_rate,
         "boundary_strain_rate": boundary_strain_rate(w),
-        "spin": rate.spin,
-        "void_ratio": measure.void_ratio_polygon(p.pos, p.radius, box).e,
-        "circle_porosity": stress.porosity,
-        "contacts": census.contacts,
-        "wall_contacts": census.wall_contacts,
-        "coordination_number": census.coordination_number,
-        "sliding_fraction": census.sliding_fraction,
-        "unbalanced_force_ratio": unbalanced_ratio(eng, c),
-        "max_overlap_ratio": max_overlap_ratio(p.radius, c),
-        "wall_force": w.force.copy(),
-        "wall_position": np.stack([w.p0, w.p1], axis=1),
-        "wall_stress": measure.boundary_average_stress(c["point"][~pp], on_walls, b * h),
+        **specimen_observables(eng, corners(w), b * h, cfg.measurement.circle_radius),
     }
-    row.update({f"energy_{k}": v for k, v in eng.energy().items()})
-    # contact-normal and contact-force anisotropies (Eqs 3-8) of the particle-particle contacts in the
-    # circle and in the whole specimen, as the simple-shear scene records them
-    inside = measure.circle_mask(c["point"], centre, R)
-    for region, sel in (("circle", inside & pp), ("all", pp)):
-        row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = measure.fabric_vectors(
-            c["normal"], c["fn"], c["ft"], sel
-        )
-    return row
 
 
 def boundary_strain_rate(walls) -> np.ndarray:
@@ -493,19 +460,7 @@ SCENE = Scene(
         shear=True,
         # the rose diagrams and pictures apply too (frames at the requested strains); figures of the
         # shear device alone (none so far) would be left out
-        figures=(
-            "fig04_stress_strain",
-            "fig05_principal_directions",
-            "fig07_rose_normals",
-            "fig08_rose_normal_forces",
-            "fig09_rose_tangential_forces",
-            "fig10_anisotropy",
-            "fig11_directions",
-            "fig12_stress_fabric",
-            "fig13_stress_dilatancy",
-            "fig13b_dilatancy_error_vs_M",
-            "specimen_gamma",
-        ),
+        figures=SPECIMEN_FIGURES,
         cell=frame_cell,
     ),
     first_stage="the compression stage",

@@ -107,6 +107,23 @@ def specimen_corners(walls: Walls, width: float) -> np.ndarray:
     return np.array([[x0, 0.0], [x0 + width, 0.0], [x0 + width + h * t, h], [x0 + h * t, h]])
 
 
+#: the analysis's figures of a specimen between four walls with a measurement circle (simple shear and
+#: biaxial): `AnalysisFacts.figures`
+SPECIMEN_FIGURES = (
+    "fig04_stress_strain",
+    "fig05_principal_directions",
+    "fig07_rose_normals",
+    "fig08_rose_normal_forces",
+    "fig09_rose_tangential_forces",
+    "fig10_anisotropy",
+    "fig11_directions",
+    "fig12_stress_fabric",
+    "fig13_stress_dilatancy",
+    "fig13b_dilatancy_error_vs_M",
+    "specimen_gamma",
+)
+
+
 def frame_cell(endpoints: np.ndarray, cfg: SimpleShearConfig) -> np.ndarray:
     """`specimen_corners` of a stored frame: its wall end points (W, 2, 2) [m] and the run's config."""
     e = np.asarray(endpoints, dtype=np.float64)
@@ -193,35 +210,30 @@ def unbalanced_ratio(eng: Engine, contacts: dict[str, np.ndarray]) -> float:
     return float(np.mean(np.hypot(p.force[free, 0], p.force[free, 1]))) / mean_contact
 
 
-def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, Any]:
-    """One record of the observables, SI units, compression positive."""
-    width = cfg.specimen.width
+def specimen_observables(eng: Engine, cell: np.ndarray, area: float, circle_radius: float) -> dict[str, Any]:
+    """The observables every specimen between four walls records (SI units, compression positive),
+    measured once here for the simple-shear and the biaxial scene: stress, strain rate and spin in the
+    measurement circle of radius circle_radius [m] at the centre of the specimen's cell (4, 2) [m], the
+    cell's void ratio, the contact census, the largest overlap, the wall records, the walls' average
+    stress over the cell's area [m^2], the energy budget, and the fabric of the particle-particle contacts in
+    the circle and in the whole specimen (Eqs 3-8: [a, theta_a, a_n, theta_n, a_t, theta_t, f0], angles
+    in rad counterclockwise from +y, see `simshear.measure.fabric_vectors`)."""
     w = eng.walls
     p = eng.particles
     c = contact_dict(eng)
-    h = height(w)
-    corners = specimen_corners(w, width)
-    centre = corners.mean(axis=0)
-    R = cfg.measurement.circle_radius
+    centre = cell.mean(axis=0)
+    R = circle_radius
     stress = measure.circle_stress(
         p.pos, p.radius, c["i"], c["j"], c["point"], c["normal"], c["fn"], c["ft"], centre, R
     )
     rate = measure.circle_strain_rate(p.pos, p.vel, centre, R)
     pp = c["j"] >= 0
     census = measure.contact_census(c["i"], c["j"], c["sliding"], p.n)
-    energy = eng.energy()
     row = {
-        "shear_strain": st.gamma,
-        "volumetric_strain": (st.h0 - h) / st.h0 if st.stage == "shear" else 0.0,
-        "height": h,
-        "side_wall_angle": side_angle(w),
-        "top_normal_stress": w.force[TOP, 1] / width,
-        "top_shear_stress": -w.force[TOP, 0] / width,
         "stress": stress.sigma,
         "strain_rate": rate.strain_rate,
-        "boundary_strain_rate": boundary_strain_rate(w),
         "spin": rate.spin,
-        "void_ratio": measure.void_ratio_polygon(p.pos, p.radius, corners).e,
+        "void_ratio": measure.void_ratio_polygon(p.pos, p.radius, cell).e,
         "circle_porosity": stress.porosity,
         "contacts": census.contacts,
         "wall_contacts": census.wall_contacts,
@@ -234,19 +246,35 @@ def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, An
         # the specimen's mean stress from the first moment of the wall contact forces (what the
         # resultants in wall_force cannot give: the side walls' pressure varies along them)
         "wall_stress": measure.boundary_average_stress(
-            c["point"][~pp], measure.contact_forces(c["normal"][~pp], c["fn"][~pp], c["ft"][~pp]), width * h
+            c["point"][~pp],
+            measure.contact_forces(c["normal"][~pp], c["fn"][~pp], c["ft"][~pp]),
+            area,
         ),
     }
-    row.update({f"energy_{k}": v for k, v in energy.items()})
-    # contact-normal and contact-force anisotropies at every record (Eqs 3-8), particle-particle contacts
-    # in the circle (contact point inside) and in the whole specimen: [a, theta_a, a_n, theta_n, a_t,
-    # theta_t, f0] with angles in rad counterclockwise from +y (see simshear.measure.fabric_vectors)
+    row.update({f"energy_{k}": v for k, v in eng.energy().items()})
     inside = measure.circle_mask(c["point"], centre, R)
     for region, sel in (("circle", inside & pp), ("all", pp)):
         row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = measure.fabric_vectors(
             c["normal"], c["fn"], c["ft"], sel
         )
     return row
+
+
+def observe(eng: Engine, cfg: SimpleShearConfig, st: SceneState) -> dict[str, Any]:
+    """One record of the observables, SI units, compression positive."""
+    width = cfg.specimen.width
+    w = eng.walls
+    h = height(w)
+    return {
+        "shear_strain": st.gamma,
+        "volumetric_strain": (st.h0 - h) / st.h0 if st.stage == "shear" else 0.0,
+        "height": h,
+        "side_wall_angle": side_angle(w),
+        "top_normal_stress": w.force[TOP, 1] / width,
+        "top_shear_stress": -w.force[TOP, 0] / width,
+        "boundary_strain_rate": boundary_strain_rate(w),
+        **specimen_observables(eng, specimen_corners(w, width), width * h, cfg.measurement.circle_radius),
+    }
 
 
 def boundary_strain_rate(walls: Walls) -> np.ndarray:
@@ -806,19 +834,7 @@ SCENE = Scene(
         walls=(Wall(BOTTOM, "bottom"), Wall(LEFT, "left"), Wall(RIGHT, "right"), Wall(TOP, "top")),
         circle=True,
         shear=True,
-        figures=(
-            "fig04_stress_strain",
-            "fig05_principal_directions",
-            "fig07_rose_normals",
-            "fig08_rose_normal_forces",
-            "fig09_rose_tangential_forces",
-            "fig10_anisotropy",
-            "fig11_directions",
-            "fig12_stress_fabric",
-            "fig13_stress_dilatancy",
-            "fig13b_dilatancy_error_vs_M",
-            "specimen_gamma",
-        ),
+        figures=SPECIMEN_FIGURES,
         cell=frame_cell,
     ),
     first_stage="the shear stage",
