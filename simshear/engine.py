@@ -26,6 +26,7 @@ import numpy as np
 from simshear.core import GHOST_GROW, OK, SLOT_OVERFLOW, WALL_OVERFLOW, NumericalError
 from simshear.core.integrate import critical_timestep
 from simshear.core.layout import (
+    BOX,
     COUNTER_FIELDS,
     COUNTERS,
     ENERGY,
@@ -33,11 +34,13 @@ from simshear.core.layout import (
     Bodies,
     Lists,
     WallSet,
+    box,
     params,
     records,
 )
 from simshear.core.loop import run_parallel, run_serial
 from simshear.core.neighbors import spatial_order
+from simshear.core.periodic import folded_order
 from simshear.state import ContactHistory, ContactList, Particles, Walls
 
 #: default timestep as a fraction of `critical_timestep`: 0.2 keeps a dashpot impact within 0.5% of the
@@ -90,6 +93,9 @@ class Engine:
         which any particle leaving the box triggers, and at the end of each call).
     n_contacts : contacts per particle assumed by `critical_timestep` (6: hexagonal packing).
     reorder : put particles in spatial order once (True) for memory locality.
+    cell : (x0, y0, lx, ly) m, or None: a periodic (Lees-Edwards) cell instead of walls
+        (`simshear.core.periodic`); its shear and servo are set by `set_cell_motion`. Every side must
+        hold three neighbour cells: lx, ly >= 3 (2 r_max + skin).
     """
 
     def __init__(
@@ -116,6 +122,7 @@ class Engine:
         bbox=None,
         n_contacts: int = 6,
         reorder: bool = True,
+        cell=None,
     ):
         walls = Walls.empty() if walls is None else walls.copy()
         if particles.n < 1:
@@ -143,8 +150,22 @@ class Engine:
         self.skin = DEFAULT_SKIN_FRACTION * rmin if skin is None else float(skin)
         if not self.skin > 0:
             raise ValueError("skin must be > 0 m")
-        if reorder:
-            order = spatial_order(particles.pos, 2.0 * float(particles.radius.max()) + self.skin)
+        self._box = box()
+        nbr_cell = 2.0 * float(particles.radius.max()) + self.skin
+        if cell is not None:
+            x0, y0, lx, ly = (float(v) for v in cell)
+            if walls.n > 0:
+                raise ValueError("a periodic cell has no walls: give walls=None with cell")
+            if not (min(lx, ly) >= 3.0 * nbr_cell and math.isfinite(lx * ly * x0 * y0)):
+                raise ValueError(
+                    f"cell = ({lx:.4g} x {ly:.4g}) m: every side of a periodic cell must be at least 3 x (2 r_max "
+                    f"+ skin) = {3.0 * nbr_cell:.4g} m (the minimum image is then unique)"
+                )
+            self._box = box(x0=x0, y0=y0, lx=lx, ly=ly)
+        if reorder and cell is not None:
+            order = folded_order(particles.pos, nbr_cell, *cell)
+        elif reorder:
+            order = spatial_order(particles.pos, nbr_cell)
         else:
             order = np.arange(particles.n)
         self.particles = particles.take(order)
@@ -273,6 +294,7 @@ class Engine:
             self._lists(self.history),
             self._lists(self._scratch),
             self._wallset(),
+            self._box,
             self._prm(),
             self._energy,
             self._ctr,
@@ -363,6 +385,58 @@ class Engine:
         w.p1[k] += d
         w.pivot[k] += d
         self.request_rebuild()
+
+    @property
+    def periodic(self) -> bool:
+        """The engine is a periodic cell (`cell` given)."""
+        return bool(self._box[0]["lx"] > 0.0)
+
+    @property
+    def cell(self) -> dict[str, float]:
+        """The periodic cell's state (a copy; `simshear.core.layout.BOX`): x0, y0, lx, ly, offset [m],
+        shear_rate [1/s], servo targets [Pa] and gains, the last step's contact virial sxx .. syy
+        [N m per m], px_remap [kg m/s per m]."""
+        return {f: float(self._box[0][f]) for f in BOX.names}
+
+    def set_cell_motion(
+        self,
+        shear_rate: float | None = None,
+        *,
+        target_xx: float | None = None,
+        target_yy: float | None = None,
+        gain_x: float | None = None,
+        gain_y: float | None = None,
+        rate_max: float | None = None,
+    ) -> None:
+        """Drive the periodic cell: `shear_rate` [1/s] of the images (the offset grows at shear_rate ly);
+        a side's servo holds its stress at `target_xx` / `target_yy` [Pa, compression positive] with
+        `gain_x` / `gain_y` (0: the side keeps its length; see `simshear.core.periodic`), each side's
+        strain rate at most `rate_max` [1/s]. Arguments left None keep their values."""
+        if not self.periodic:
+            raise ValueError("set_cell_motion: this engine has no periodic cell")
+        for name, v in (
+            ("shear_rate", shear_rate),
+            ("target_xx", target_xx),
+            ("target_yy", target_yy),
+            ("gain_x", gain_x),
+            ("gain_y", gain_y),
+            ("rate_max", rate_max),
+        ):
+            if v is None:
+                continue
+            v = float(v)
+            if not math.isfinite(v) or (name != "shear_rate" and v < 0):
+                raise ValueError(
+                    f"set_cell_motion: {name} must be a finite number{'' if name == 'shear_rate' else ' >= 0'}, got {v}"
+                )
+            self._box[name] = v
+
+    def cell_stress(self) -> np.ndarray:
+        """The periodic cell's contact stress of the last step, (1/A) sum F_a l_b over every contact
+        (2, 2) [Pa], compression positive, not symmetrised (F by i on j, l from i to j's image)."""
+        b = self._box[0]
+        area = float(b["lx"] * b["ly"])
+        return np.array([[b["sxx"], b["sxy"]], [b["syx"], b["syy"]]], dtype=np.float64) / area
 
     def reset_energy(self) -> None:
         """Start the energy budget afresh from the current state (the boundary work, dissipations and
@@ -527,6 +601,8 @@ class Engine:
         d["ist"] = np.array([self._ctr[0][f] for f in COUNTER_FIELDS], dtype=np.int64)
         d["gravity"] = self.gravity.copy()
         d["bbox"] = np.full(4, np.nan) if self.bbox is None else self.bbox.copy()
+        if self.periodic:  # absent for walls: those checkpoints stay as they were
+            d["box"] = np.array([self._box[0][f] for f in BOX.names])
         for k in _SCALARS:
             d[k] = np.array(getattr(self, k))
         return d
@@ -560,6 +636,10 @@ class Engine:
         e.gravity = np.array(d["gravity"])
         bbox = np.array(d["bbox"])
         e.bbox = None if np.all(np.isnan(bbox)) else bbox
+        e._box = box()
+        if "box" in d:
+            for f, v in zip(BOX.names, np.asarray(d["box"]), strict=True):
+                e._box[f] = v
         for k in _SCALARS:
             v = d[k].item()
             setattr(e, k, int(v) if k == "threads" else float(v))

@@ -14,6 +14,7 @@ code  name                    meaning
 5     WALL_OVERFLOW           more wall candidates than capacity (handled by the Engine)
 6     ENERGY_GROWTH           energy grows without a source (checked by the scenes between chunks)
 7     GHOST_GROW              the parallel step's ghost windows outgrew its buffer (handled by the Engine)
+8     CELL_TOO_SMALL          a side of the periodic cell holds fewer than 3 neighbour cells (2 r_max + skin)
 ====  ======================  ===========================================================
 """
 
@@ -29,6 +30,7 @@ SLOT_OVERFLOW = 4
 WALL_OVERFLOW = 5
 ENERGY_GROWTH = 6
 GHOST_GROW = 7
+CELL_TOO_SMALL = 8
 
 STATUS_NAMES = {
     OK: "ok",
@@ -39,6 +41,7 @@ STATUS_NAMES = {
     WALL_OVERFLOW: "wall-candidate overflow",
     ENERGY_GROWTH: "energy growing without a source",
     GHOST_GROW: "ghost-window growth",
+    CELL_TOO_SMALL: "periodic cell too small",
 }
 
 _ADVICE = {
@@ -47,6 +50,8 @@ _ADVICE = {
     "raise kn, or raise overlap_limit if the overlap is intended",
     ENERGY_GROWTH: "the integration is creating energy; reduce the timestep factor (numerics.timestep_factor)",
     OUT_OF_BOUNDS: "a particle escaped; check the walls (gaps, servo speed vmax) or enlarge bbox",
+    CELL_TOO_SMALL: "every side of the periodic cell must be at least 3 x (2 r_max + skin) long (the minimum "
+    "image is then unique); use more particles or a less elongated cell",
 }
 
 

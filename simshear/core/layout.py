@@ -7,7 +7,9 @@ being filled by the contact evaluation). Scalars travel in one-element structure
 fields: `PARAMS` (contact laws, damping, gravity, timestep, skin, limits), `COUNTERS` (step, rebuild
 flag, status, clock) and `ENERGY` (the energy budget's accumulators). Structured arrays rather than
 named tuples of floats because numba's parallel regions accept arrays but not tuples of scalars as
-captured variables; a field is read as `prm[0].dt` and written as `ctr[0].step += 1`.
+captured variables; a field is read as `prm[0].dt` and written as `ctr[0].step += 1`. `BOX` is the
+periodic (Lees-Edwards) cell: its size, image offset, shear rate and servo, and the contact virial of
+the last step (`lx` = 0: no periodic cell; see `simshear.core.periodic`).
 
 The Python layer (`simshear.engine`) builds these by name (`params(...)`, `Bodies(...)`), so no
 position of a value in an array is known outside this module.
@@ -69,6 +71,41 @@ PARAMS = np.dtype(
     ]
 )
 
+#: the periodic cell (state, changed by the step loop): the cell [x0, x0 + lx) x [y0, y0 + ly) m, lx = 0 for
+#: none; `offset` m the x shift of the images above (the image of particle j one cell up is at
+#: (x_j + offset, y_j + ly) with velocity v_j + (shear_rate ly, 0)); `shear_rate` 1/s; the servo of each
+#: side: target stress `target_xx`, `target_yy` Pa (compression positive), `gain_x`, `gain_y` (0: that
+#: side is fixed) and the largest strain rate of a side `rate_max` 1/s; the contact virial of the last
+#: step `sxx`, `sxy`, `syx`, `syy` = sum over contacts of F_on_j (x) l_ij, N m per m (stress = virial / area,
+#: compression positive); the cell at the last list build `offset_build`, `lx_build`, `ly_build` m; and the
+#: x momentum the Lees-Edwards velocity remaps have added, `px_remap` kg m/s per m
+BOX = np.dtype(
+    [
+        (f, "f8")
+        for f in (
+            "x0",
+            "y0",
+            "lx",
+            "ly",
+            "offset",
+            "shear_rate",
+            "target_xx",
+            "target_yy",
+            "gain_x",
+            "gain_y",
+            "rate_max",
+            "sxx",
+            "sxy",
+            "syx",
+            "syy",
+            "offset_build",
+            "lx_build",
+            "ly_build",
+            "px_remap",
+        )
+    ]
+)
+
 #: the step loop's counters; the field order is also the layout of a checkpoint's "ist" (6,) int64
 COUNTER_FIELDS = ("step", "rebuild", "n_rebuild", "status", "need_slots", "need_wall_capacity")
 COUNTERS = np.dtype([(f, "i8") for f in COUNTER_FIELDS] + [("time", "f8")])
@@ -87,6 +124,16 @@ def params(**values: float) -> np.ndarray:
         )
     out = np.zeros(1, dtype=PARAMS)
     for k, v in values.items():
+        out[k] = v
+    return out
+
+
+def box(**values: float) -> np.ndarray:
+    """A (1,) BOX array, the fields given by name and the others 0 (no periodic cell: `box()`)."""
+    out = np.zeros(1, dtype=BOX)
+    for k, v in values.items():
+        if k not in BOX.names:
+            raise KeyError(f"box: unknown field {k!r}; fields: {', '.join(BOX.names)}")
         out[k] = v
     return out
 

@@ -9,8 +9,11 @@ Order of operations in one step (the same in the serial and the parallel loop):
    advances each row (gravity, local damping, leapfrog) as soon as its force is complete;
 3. (`_close_step`) wall records and ghost forces reduced, the rows that received ghost forces
    advanced; wall motion: servo, follow, translation and rotation; boundary work;
+   in a periodic cell (`simshear.core.periodic`) instead: the images' offset, the servo and the
+   affine map of the cell, and their boundary work;
 4. time += dt, step += 1; status checks; flag a rebuild if a particle moved more than skin/2 (or a
-   particle plus a wall more than skin) since the last build.
+   particle plus a wall more than skin, or a pair through the periodic boundary) since the last build;
+   a periodic cell puts its particles back in the cell before a build.
 
 The serial loop is the one-chunk case of the same two functions. The parallel loop splits the
 particles into contiguous chunks and runs ONE parallel region per step over `_chunk_step`: a chunk takes
@@ -24,7 +27,7 @@ chunk (checkpoints continue bit for bit). Chunk 0 continues the energy accumulat
 loop adds every term in the order of a plain loop over walls then rows.
 
 Arguments are bundled (`simshear.core.layout`): `Bodies`, `Lists` (and scratch lists for a rebuild),
-`WallSet`, `Records`, and the PARAMS, COUNTERS and ENERGY structured arrays.
+`WallSet`, `Records`, and the BOX, PARAMS, COUNTERS and ENERGY structured arrays.
 """
 
 from __future__ import annotations
@@ -38,7 +41,8 @@ from simshear.core import GHOST_GROW, OUT_OF_BOUNDS
 from simshear.core.flags import JIT, JIT_PAR
 from simshear.core.layout import Law
 from simshear.core.neighbors import rebuild, rebuild_par
-from simshear.core.pairs import advance_rows, pair_sweep
+from simshear.core.pairs import NVIR, VIR_KFX, VIR_XX, VIR_XY, VIR_YX, VIR_YY, advance_rows, pair_sweep
+from simshear.core.periodic import cell_drift, deform_cell, wrap_cell
 from simshear.core.walls import move_walls, wall_sweep, zero_wall_records
 
 # columns of a chunk's tally (internal to this module)
@@ -83,6 +87,14 @@ def _rebuilt(result, b, prm, ctr):
 
 
 @njit(**JIT)
+def _rebuild_serial(b, h, s, w, box, prm, energy, ctr):
+    """The pending list rebuild (a periodic cell's particles wrapped first), booked by `_rebuilt`."""
+    if box[0].lx > 0.0:
+        energy[0].boundary_work += wrap_cell(b, box)
+    return _rebuilt(rebuild(b, h, s, w, box, prm[0].skin), b, prm, ctr)
+
+
+@njit(**JIT)
 def _ghost_windows(nbr, cnt, bounds, gwin, dfirst):
     """gwin[c]: how far past its end chunk c's rows reach (ghost rows); dfirst[c]: the first row of
     chunk c that no earlier chunk reaches (rows before it are advanced after the ghost reduction).
@@ -119,7 +131,7 @@ def _wall_chunks(wc_p, nwc, bounds, cb):
 
 @njit(**JIT)
 def _chunk_step(
-    c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
+    c, bounds, dfirst, cb, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
 ):
     """Chunk c of a step: the wall contacts of its particles into its wall records wrec_*[c], then its
     rows of the pair sweep; its energy terms, largest squared displacement and status into tally[c],
@@ -153,7 +165,7 @@ def _chunk_step(
         mw, e_el = zero, 0.0
     i0, i1, law = bounds[c], bounds[c + 1], Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp)
     e_f, e_v, e_g, e_d, st2, d2, m, e_el = pair_sweep(
-        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_el
+        i0, i1, dfirst[c], b, h, law, prm, box, ghost, vir, c, rec, mw, e_f, e_v, e_g, e_d, e_el
     )
     tally[c, _T_FRICTION] = e_f
     tally[c, _T_DASHPOT] = e_v
@@ -165,11 +177,14 @@ def _chunk_step(
 
 
 @njit(**JIT)
-def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr):
+def _close_step(
+    bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
+):
     """After the chunks of a step: add up the wall records, ghost forces and tallies, advance the rows
-    that received ghost forces (parallel step only), book the energy terms, move the walls, advance the
-    clock and flag a rebuild if a particle (or a particle and a wall) moved too far since the last
-    build. Returns the step's status."""
+    that received ghost forces (parallel step only), book the energy terms, move the walls (or the
+    periodic cell), advance the clock and flag a rebuild if a particle (or a particle and a wall, or
+    a pair through the periodic boundary) moved too far since the last build. Returns the step's
+    status."""
     p = prm[0]
     nchunk = bounds.shape[0] - 1
     nw = w.p0.shape[0]
@@ -214,21 +229,34 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
     en.damping = e_d
     if nw > 0:
         en.boundary_work += move_walls(w, h.wall_disp, p.kn_pw, p.dt)
+    drift = 0.0
+    if box[0].lx > 0.0:
+        bx = box[0]
+        bx.sxx = bx.sxy = bx.syx = bx.syy = 0.0
+        kfx = 0.0
+        for c in range(nchunk):
+            bx.sxx += vir[c, VIR_XX]
+            bx.sxy += vir[c, VIR_XY]
+            bx.syx += vir[c, VIR_YX]
+            bx.syy += vir[c, VIR_YY]
+            kfx += vir[c, VIR_KFX]
+        en.boundary_work += deform_cell(b, box, p.kn_pp, p.dt, kfx)
+        drift = cell_drift(box)
     k = ctr[0]
     k.time += p.dt
     k.step += 1
     if not (dmax2 < 1e300):
         return 1
     dm = math.sqrt(dmax2)
-    if status == 0 and (2.0 * dm >= p.skin or dm + _wall_max(h.wall_disp) >= p.skin):
+    if status == 0 and (2.0 * dm + drift >= p.skin or dm + _wall_max(h.wall_disp) >= p.skin):
         k.rebuild = 1
     return status
 
 
 @njit(**JIT)
-def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
-    """Serial step loop, the one-chunk case (b `Bodies`, h lists, s scratch lists, w `WallSet`, PARAMS,
-    ENERGY, COUNTERS, rec `Records`). Three uses, one compiled kernel (compile only what a run uses):
+def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec):
+    """Serial step loop, the one-chunk case (b `Bodies`, h lists, s scratch lists, w `WallSet`, BOX,
+    PARAMS, ENERGY, COUNTERS, rec `Records`). Three uses, one compiled kernel (compile only what a run uses):
 
     - nsteps > 0, rec empty: `nsteps` steps;
     - nsteps = 0, rec empty: only the pending list rebuild, if one is flagged;
@@ -248,6 +276,7 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
     wrec_m = np.zeros((1, nw))
     wrec_n = np.zeros((1, nw), dtype=w.ncontacts.dtype)
     tally = np.zeros((1, _NTALLY))
+    vir = np.zeros((1, NVIR))
     flags = np.zeros(1, dtype=np.int64)
     zero = np.int64(0)
     record = rec.i.shape[0] > 0
@@ -256,20 +285,22 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
     mw, m, e_el = zero, zero, 0.0
     for _ in range(max(nsteps, 1)):
         if ctr[0].rebuild != 0:
-            status = _rebuilt(rebuild(b, h, s, w, prm[0].skin), b, prm, ctr)
+            status = _rebuild_serial(b, h, s, w, box, prm, energy, ctr)
             if status != 0:
                 break
             cb[1] = h.wc_n[0]
         if nsteps == 0 and not record:
             break
         mw, m, e_el = _chunk_step(
-            zero, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
-        )
+            zero, bounds, dfirst, cb, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,
+            rec,
+        )  # fmt: skip
         if record:
             break
         status = _close_step(
-            bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
-        )
+            bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,
+            ctr,
+        )  # fmt: skip
         done += 1
         if status != 0:
             break
@@ -278,7 +309,7 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
 
 
 @njit(**JIT_PAR)
-def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
+def run_parallel(nsteps, b, h, s, w, box, prm, energy, ctr, rec, nchunk):
     """Parallel step loop over `nchunk` contiguous particle chunks (arguments as `run_serial`); the same
     results as `run_serial` up to the order of force summation. Returns the number of steps done."""
     n = b.pos.shape[0]
@@ -296,12 +327,15 @@ def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
     wrec_m = np.zeros((nchunk, nw))
     wrec_n = np.zeros((nchunk, nw), dtype=w.ncontacts.dtype)
     tally = np.zeros((nchunk, _NTALLY))
+    vir = np.zeros((nchunk, NVIR))
     flags = np.zeros(nchunk, dtype=np.int64)
     done = 0
     status = 0
     for _ in range(nsteps):
         if ctr[0].rebuild != 0:
-            status = _rebuilt(rebuild_par(b, h, s, w, prm[0].skin, nchunk), b, prm, ctr)
+            if box[0].lx > 0.0:
+                energy[0].boundary_work += wrap_cell(b, box)
+            status = _rebuilt(rebuild_par(b, h, s, w, box, prm[0].skin, nchunk), b, prm, ctr)
             if status != 0:
                 break
             if _ghost_windows(h.nbr, h.cnt, bounds, gwin, dfirst) > ghost.shape[1]:
@@ -317,11 +351,13 @@ def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
             _wall_chunks(h.wc_p, h.wc_n[0], bounds, cb)
         for c in prange(nchunk):
             _chunk_step(
-                c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
-            )
+                c, bounds, dfirst, cb, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags,
+                energy, rec,
+            )  # fmt: skip
         status = _close_step(
-            bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
-        )
+            bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,
+            ctr,
+        )  # fmt: skip
         done += 1
         if status != 0:
             break

@@ -18,7 +18,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from simshear.core import CELL_TOO_SMALL
 from simshear.core.flags import JIT, JIT_INLINE, JIT_PAR
+from simshear.core.periodic import min_image
 from simshear.core.walls import nearest_point
 
 
@@ -32,9 +34,18 @@ def spatial_order(pos: np.ndarray, cell: float) -> np.ndarray:
 
 
 @njit(**JIT)
-def cell_grid(pos, h, n):
-    """Counting-sort cell list over the bounding box with cells of at least h. Returns
-    (xmin, ymin, h, nx, ny, start (ncell+1,), items (n,))."""
+def cell_grid(pos, h, n, box):
+    """Counting-sort cell list with cells of at least h: over the periodic cell of `box` (`layout.BOX`,
+    lx > 0; the particles wrapped into it), else over the bounding box. Returns (xmin, ymin, hx, hy,
+    nx, ny, start (ncell+1,), items (n,)); a periodic cell of fewer than 3 x 3 cells gives nx or ny < 3
+    (the caller refuses it) and empty lists."""
+    bx = box[0]
+    if bx.lx > 0.0:
+        nx = int(bx.lx / h)
+        ny = int(bx.ly / h)
+        if nx < 3 or ny < 3:
+            return bx.x0, bx.y0, h, h, nx, ny, np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.int32)
+        return _fill_grid(pos, n, bx.x0, bx.y0, bx.lx / nx, bx.ly / ny, nx, ny)
     xmin = pos[0, 0]
     xmax = xmin
     ymin = pos[0, 1]
@@ -53,11 +64,17 @@ def cell_grid(pos, h, n):
         if nx * ny <= 4 * n + 16:
             break
         h *= 1.5
+    return _fill_grid(pos, n, xmin, ymin, h, h, nx, ny)
+
+
+@njit(**JIT)
+def _fill_grid(pos, n, xmin, ymin, hx, hy, nx, ny):
     ncell = nx * ny
     start = np.zeros(ncell + 1, dtype=np.int64)
     cid = np.empty(n, dtype=np.int64)
     for i in range(n):
-        c = int((pos[i, 0] - xmin) / h) + nx * int((pos[i, 1] - ymin) / h)
+        # min(): a wrapped coordinate may round to the cell's far edge
+        c = min(int((pos[i, 0] - xmin) / hx), nx - 1) + nx * min(int((pos[i, 1] - ymin) / hy), ny - 1)
         cid[i] = c
         start[c + 1] += 1
     for c in range(ncell):
@@ -68,7 +85,7 @@ def cell_grid(pos, h, n):
         c = cid[i]
         items[fill[c]] = i
         fill[c] += 1
-    return xmin, ymin, h, nx, ny, start, items
+    return xmin, ymin, hx, hy, nx, ny, start, items
 
 
 @njit(**JIT)
@@ -78,13 +95,8 @@ def build_rows(
     pos,
     rad,
     skin,
-    xmin,
-    ymin,
-    h,
-    nx,
-    ny,
-    start,
-    items,
+    grid,
+    box,
     nbr_old,
     cnt_old,
     ft_old,
@@ -92,40 +104,79 @@ def build_rows(
     cnt_new,
     ft_new,
 ):
-    """Half Verlet rows i0..i1-1 into nbr_new/ft_new (springs carried from the old rows). Returns the
-    largest number of partners any of these rows needed (> slots means overflow)."""
+    """Half Verlet rows i0..i1-1 into nbr_new/ft_new (springs carried from the old rows), over the
+    `cell_grid` result `grid`; in a periodic `box` the partners are found through the cell's images
+    (the rows of cells across the top and bottom shifted by the offset). Returns the largest number
+    of partners any of these rows needed (> slots means overflow)."""
+    xmin, ymin, hx, hy, nx, ny, start, items = grid
+    bx = box[0]
+    periodic = bx.lx > 0.0
+    lx, ly, off = bx.lx, bx.ly, bx.offset
+    ilx = 1.0 / lx if periodic else 0.0
+    ily = 1.0 / ly if periodic else 0.0
+    rmax = 0.5 * (min(hx, hy) - skin)  # cells are at least 2 r_max + skin wide
     slots = nbr_new.shape[1]
     need = 0
     for i in range(i0, i1):
         xi = pos[i, 0]
         yi = pos[i, 1]
         ri = rad[i] + skin
-        cx = int((xi - xmin) / h)
-        cy = int((yi - ymin) / h)
+        cx = min(int((xi - xmin) / hx), nx - 1)
+        cy = min(int((yi - ymin) / hy), ny - 1)
         c = 0
-        for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-            for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-                g = gx + nx * gy
-                for q in range(start[g], start[g + 1]):
-                    j = items[q]
-                    if j <= i:
-                        continue
-                    dx = pos[j, 0] - xi
-                    dy = pos[j, 1] - yi
-                    rc = ri + rad[j]
-                    if dx * dx + dy * dy < rc * rc:
-                        if c < slots:
-                            nbr_new[i, c] = j
-                            f = 0.0
-                            for s in range(cnt_old[i]):
-                                if nbr_old[i, s] == j:
-                                    f = ft_old[i, s]
-                                    break
-                            ft_new[i, c] = f
-                        c += 1
+        if periodic:
+            for dyc in range(-1, 2):
+                gy = cy + dyc
+                sx = 0.0  # the x shift of the images in that row of cells
+                if gy < 0:
+                    gy += ny
+                    sx = off
+                elif gy >= ny:
+                    gy -= ny
+                    sx = -off
+                xa = xi + sx - xmin
+                g0 = int(math.floor((xa - ri - rmax) / hx))
+                g1 = min(int(math.floor((xa + ri + rmax) / hx)), g0 + nx - 1)
+                for gg in range(g0, g1 + 1):
+                    g = gg % nx + nx * gy
+                    for q in range(start[g], start[g + 1]):
+                        j = items[q]
+                        if j <= i:
+                            continue
+                        dx, dy, _ = min_image(pos[j, 0] - xi, pos[j, 1] - yi, lx, ly, ilx, ily, off)
+                        rc = ri + rad[j]
+                        if dx * dx + dy * dy < rc * rc:
+                            c = _list_partner(i, j, c, slots, nbr_old, cnt_old, ft_old, nbr_new, ft_new)
+        else:
+            for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+                for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+                    g = gx + nx * gy
+                    for q in range(start[g], start[g + 1]):
+                        j = items[q]
+                        if j <= i:
+                            continue
+                        dx = pos[j, 0] - xi
+                        dy = pos[j, 1] - yi
+                        rc = ri + rad[j]
+                        if dx * dx + dy * dy < rc * rc:
+                            c = _list_partner(i, j, c, slots, nbr_old, cnt_old, ft_old, nbr_new, ft_new)
         need = max(need, c)
         cnt_new[i] = min(c, slots)
     return need
+
+
+@njit(**JIT_INLINE)
+def _list_partner(i, j, c, slots, nbr_old, cnt_old, ft_old, nbr_new, ft_new):
+    """Put j in slot c of row i (if there is one) with its spring from the old row; returns c + 1."""
+    if c < slots:
+        nbr_new[i, c] = j
+        f = 0.0
+        for s in range(cnt_old[i]):
+            if nbr_old[i, s] == j:
+                f = ft_old[i, s]
+                break
+        ft_new[i, c] = f
+    return c + 1
 
 
 @njit(**JIT)
@@ -165,35 +216,36 @@ def _max_radius(rad):
 
 
 @njit(**JIT)
-def rebuild(b, h, s, w, skin):
+def rebuild(b, h, s, w, box, skin):
     """Serial rebuild of both lists of h (`Lists`) into the scratch lists s, copied back if nothing
-    overflowed (b `Bodies`, w `WallSet`, skin m). Returns (status, needed slots, needed wall
-    capacity); the old lists are untouched on overflow."""
+    overflowed (b `Bodies`, w `WallSet`, box the periodic cell `layout.BOX`, skin m). Returns (status,
+    needed slots, needed wall capacity); the old lists are untouched on overflow or a periodic cell
+    too small for its neighbour cells."""
     pos, rad = b.pos, b.rad
     n = pos.shape[0]
-    cell = 2.0 * _max_radius(rad) + skin
-    xmin, ymin, cell, nx, ny, start, items = cell_grid(pos, cell, n)
-    need = build_rows(
-        0, n, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
-    )
+    grid = cell_grid(pos, 2.0 * _max_radius(rad) + skin, n, box)
+    if grid[4] < 3 or grid[5] < 3:
+        if box[0].lx > 0.0:
+            return CELL_TOO_SMALL, 0, 0
+    need = build_rows(0, n, pos, rad, skin, grid, box, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft)
     return _finish(b, h, s, w, skin, need)
 
 
 @njit(**JIT_PAR)
-def rebuild_par(b, h, s, w, skin, nchunk):
+def rebuild_par(b, h, s, w, box, skin, nchunk):
     """As `rebuild`, rows built in parallel chunks (each chunk writes only its own rows)."""
     pos, rad = b.pos, b.rad
     nbr, cnt, ft, nbr_s, cnt_s, ft_s = h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
     n = pos.shape[0]
-    cell = 2.0 * _max_radius(rad) + skin
-    xmin, ymin, cell, nx, ny, start, items = cell_grid(pos, cell, n)
+    grid = cell_grid(pos, 2.0 * _max_radius(rad) + skin, n, box)
+    if grid[4] < 3 or grid[5] < 3:
+        if box[0].lx > 0.0:
+            return CELL_TOO_SMALL, 0, 0
     needs = np.zeros(nchunk, dtype=np.int64)
     for c in prange(nchunk):
         i0 = (n * c) // nchunk
         i1 = (n * (c + 1)) // nchunk
-        needs[c] = build_rows(
-            i0, i1, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, nbr, cnt, ft, nbr_s, cnt_s, ft_s
-        )
+        needs[c] = build_rows(i0, i1, pos, rad, skin, grid, box, nbr, cnt, ft, nbr_s, cnt_s, ft_s)
     need = 0
     for c in range(nchunk):
         need = max(need, needs[c])

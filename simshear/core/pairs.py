@@ -13,6 +13,10 @@ same order as a plain serial loop.
 
 Record mode (non-empty `Records`: the contact evaluation): nothing in the state is written; each contact goes
 to the next row of the `Records`, with its elastic energy.
+
+In a periodic cell (`layout.BOX` with lx > 0; `simshear.core.periodic`) a pair's separation is its minimum
+image, and the partner's velocity that of the image (the Lees-Edwards jump); the sweep then also adds up
+the contact virial and the x force through the top and bottom into vir[c] (`VIR_*` columns).
 """
 
 from __future__ import annotations
@@ -23,12 +27,19 @@ from numba import njit
 from simshear.core.contacts import pair_contact
 from simshear.core.flags import JIT, JIT_INLINE
 from simshear.core.integrate import advance_one
+from simshear.core.periodic import min_image
+
+#: columns of a chunk's periodic-cell sums `vir`: the contact virial sum F_on_j (x) l (N m per m) and the
+#: sum of k F_on_j,x over the contacts through the top or bottom (N)
+VIR_XX, VIR_XY, VIR_YX, VIR_YY, VIR_KFX = 0, 1, 2, 3, 4
+NVIR = 5
 
 
 @njit(**JIT)
-def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d, e_el):
+def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v, e_g, e_d, e_el):
     """Rows i0..i1-1 of the lists h (`Lists`) over the particles b (`Bodies`) with the law `law`
-    (`Law`) and the PARAMS prm; ghost (chunks, window, 3) the parallel step's ghost forces, c the chunk.
+    (`Law`), the PARAMS prm and the periodic cell box (`layout.BOX`); ghost (chunks, window, 3) the
+    parallel step's ghost forces, vir (chunks, NVIR) the periodic cell's sums (set for chunk c), c the chunk.
     Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), J per m, and
     e_el (elastic energy, record mode) are continued from the values given.
     Returns (e_f, e_v, e_g, e_d, status, max squared displacement since the build m^2 (inf on a
@@ -42,6 +53,13 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
     gy = p.gy
     gravity = gx != 0.0 or gy != 0.0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
+    bx = box[0]
+    periodic = bx.lx > 0.0
+    lx, ly, off = bx.lx, bx.ly, bx.offset
+    ilx = 1.0 / lx if periodic else 0.0
+    ily = 1.0 / ly if periodic else 0.0
+    ujump = bx.shear_rate * ly
+    sxx = sxy = syx = syy = kfx = 0.0
     # every array taken out of its bundle once, here: a bundle's field read inside the loops would cost
     # a reference count per read
     pos, vel, rot, omg, rad, mass = b.pos, b.vel, b.rot, b.omg, b.rad, b.mass
@@ -70,6 +88,9 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             j = np.uint64(nbr[i, s])
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
+            k = 0
+            if periodic:
+                dx, dy, k = min_image(dx, dy, lx, ly, ilx, ily, off)
             rj = rad[j]
             rs = ri + rj
             d2 = dx * dx + dy * dy
@@ -77,6 +98,9 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 if not record:
                     ft[i, s] = 0.0
                 continue
+            dvx = vel[j, 0] - vxi
+            if periodic:
+                dvx -= k * ujump
             adx = ady = awi = awj = sinv = 0.0
             if dashpot:
                 hh = 0.5 * dt
@@ -86,7 +110,7 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 awj = hh * moment[j] * invI[j]
                 sinv = invm[i] + invm[j]
             fxj, fyj, fn, ftc, ai, aj, fts, ov, df, dd, sl, nx, ny = pair_contact(
-                dx, dy, d2, rs, ri, rj, vel[j, 0] - vxi, vel[j, 1] - vyi, wi, omg[j], ft[i, s], law,
+                dx, dy, d2, rs, ri, rj, dvx, vel[j, 1] - vyi, wi, omg[j], ft[i, s], law,
                 dashpot, dt, adx, ady, awi, awj, sinv,
             )  # fmt: skip
             if record:
@@ -108,6 +132,12 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             e_v += dd
             if ov > ovfrac * min(ri, rj):
                 status = 2
+            if periodic:
+                sxx += fxj * dx
+                sxy += fxj * dy
+                syx += fyj * dx
+                syy += fyj * dy
+                kfx += k * fxj
             if j < u1:
                 acc[j, 0] += fxj
                 acc[j, 1] += fyj
@@ -138,6 +168,12 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             dmax2 = d2i
         elif not (d2i < 1e300):
             dmax2 = np.inf
+    if periodic and not record:
+        vir[c, VIR_XX] = sxx
+        vir[c, VIR_XY] = sxy
+        vir[c, VIR_YX] = syx
+        vir[c, VIR_YY] = syy
+        vir[c, VIR_KFX] = kfx
     return e_f, e_v, e_g, e_d, status, dmax2, m, e_el
 
 
