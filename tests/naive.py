@@ -134,3 +134,55 @@ def history_dicts(engine):
             pp[(i, int(h.nbr[i, s]))] = float(h.ft[i, s])
     pw = {(int(h.wc_p[c]), int(h.wc_w[c])): float(h.wc_ft[c]) for c in range(int(h.wc_n[0]))}
     return pp, pw
+
+
+def periodic_images(pos, radius, cell, cutoff=0.0):
+    """{(i, j): (image shift (2,), k)} for i < j within r_i + r_j + cutoff through any of the 3 x 3
+    nearest images of a Lees-Edwards cell (x0, y0, lx, ly, offset): the image of j k cells up and m
+    across sits at x_j + m lx + k offset, y_j + k ly (every image tried, no minimum-image formula)."""
+    _, _, lx, ly, off = cell
+    out = {}
+    n = len(radius)
+    for i in range(n):
+        for j in range(i + 1, n):
+            best = None
+            for k in (-1, 0, 1):
+                for m in (-2, -1, 0, 1, 2):  # the offset moves the row of images by up to lx/2
+                    s = np.array([m * lx + k * off, k * ly])
+                    d = np.linalg.norm(pos[j] + s - pos[i])
+                    if d < radius[i] + radius[j] + cutoff and (best is None or d < best[0]):
+                        best = (d, s, k)
+            if best is not None:
+                out[(i, j)] = (best[1], best[2])
+    return out
+
+
+def periodic_forces(p, spring, params, cell, shear_rate):
+    """As `forces` in a Lees-Edwards cell (x0, y0, lx, ly, offset) sheared at `shear_rate` (the images
+    k cells up move with v + (k shear_rate ly, 0)); no gravity, no dashpots. Returns (forces (N, 2),
+    moments (N,), virial sum F_on_j (x) l (2, 2) N m)."""
+    n = p.n
+    f = np.zeros((n, 2))
+    m = np.zeros(n)
+    vir = np.zeros((2, 2))
+    ly = cell[3]
+    kn, ks, mu, dt = params["kn_pp"], params["ks_pp"], params["mu_pp"], params["dt"]
+    for (i, j), (s, k) in sorted(periodic_images(p.pos, p.radius, cell).items()):
+        l = p.pos[j] + s - p.pos[i]
+        d = np.linalg.norm(l)
+        nrm = l / d
+        t = np.array([-nrm[1], nrm[0]])
+        ov = p.radius[i] + p.radius[j] - d
+        ai, aj = p.radius[i] - ov / 2, p.radius[j] - ov / 2
+        vi = p.vel[i] + p.omega[i] * ai * t
+        vj = p.vel[j] + np.array([k * shear_rate * ly, 0.0]) - p.omega[j] * aj * t
+        dv = vj - vi
+        fn, ft = _law(ov, dv @ nrm, dv @ t, dv @ nrm, dv @ t, spring.get((i, j), 0.0), kn, ks, mu, 0, 0, dt)
+        F = fn * nrm + ft * t
+        f[j] += F
+        f[i] -= F
+        cp = p.pos[i] + ai * nrm
+        m[j] += cross2(cp - (p.pos[j] + s), F)
+        m[i] += cross2(cp - p.pos[i], -F)
+        vir += np.outer(F, l)
+    return f, m, vir
