@@ -8,6 +8,8 @@ Scenes:
 - `simple_shear`: the paper's Cambridge simple shear test (specimen, consolidation, shear).
 - `biaxial`: the same specimen compressed between four walls, the lateral ones servo-held at a
   confining stress (the control test of issue 14).
+- `periodic_shear`: a Lees-Edwards periodic cell of the paper's mix sheared under a constant normal
+  stress, no walls (the control test of the device's boundaries, issue 14).
 - `particles`: disks listed explicitly, optional walls and gravity, run for a duration; used by the
   verification tests and for users' own small experiments.
 """
@@ -428,6 +430,208 @@ class BiaxialConfig(Strict):
 
 
 # ---------------------------------------------------------------------------------------------
+# periodic_shear scene
+
+#: the Verlet skin the engine uses by default, as a fraction of the smallest radius (simshear.engine)
+_SKIN_FRACTION = 0.3
+
+
+class CellSpecimen(Strict):
+    """The disks of a periodic cell and how they are made: placed at random in a tall cell, grown to a
+    gas, compressed one-dimensionally by the height servo at a compaction friction found by bracketing
+    to meet the void ratio (as the device's 'oedometric' preparation, without walls)."""
+
+    radii: list[Positive] = Field([0.003, 0.004, 0.005], min_length=1, description="disk radii [m]")
+    counts: list[Annotated[int, Field(gt=0)]] = Field(
+        [243, 146, 78], min_length=1, description="number of disks of each radius, per copy [-]"
+    )
+    copies: int = Field(
+        1, ge=1, le=1000, description="the mix repeated this many times: N = copies x sum(counts) [-]"
+    )
+    aspect_ratio: float = Field(
+        1.0, ge=0.25, le=4.0, description="width over height of the consolidated cell (the width stays) [-]"
+    )
+    void_ratio: float = Field(
+        0.22, gt=0.0, lt=3.0, description="target void ratio after consolidation, void/solid area [-]"
+    )
+    void_ratio_tolerance: float = Field(
+        0.005, gt=0.0, le=0.1, description="allowed |e - target| after consolidation [-]"
+    )
+    max_preparation_trials: int = Field(
+        12, ge=1, le=50, description="trials of the compaction friction that meets the void ratio"
+    )
+    gas_area_fraction: float = Field(
+        0.6, ge=0.2, le=0.75, description="area fraction of the gas the compaction starts from [-]"
+    )
+    compaction_strain_rate: Positive = Field(
+        1.0,
+        le=100.0,
+        description="largest strain rate of the cell height while it compresses the gas [1/s]",
+    )
+
+    @model_validator(mode="after")
+    def _lengths_match(self) -> CellSpecimen:
+        if len(self.radii) != len(self.counts):
+            raise ValueError(
+                f"radii has {len(self.radii)} entries but counts has {len(self.counts)}; "
+                "they must have the same length"
+            )
+        return self
+
+    @property
+    def n_particles(self) -> int:
+        return int(sum(self.counts)) * self.copies
+
+    @property
+    def solid_area(self) -> float:
+        """Area of all disks [m^2]."""
+        return self.copies * float(
+            sum(c * math.pi * r * r for r, c in zip(self.radii, self.counts, strict=True))
+        )
+
+    @property
+    def width(self) -> float:
+        """The cell's width [m] (kept from the gas to the end)."""
+        return math.sqrt(self.solid_area * (1.0 + self.void_ratio) * self.aspect_ratio)
+
+    @property
+    def height(self) -> float:
+        """The consolidated cell's height at the target void ratio [m]."""
+        return self.solid_area * (1.0 + self.void_ratio) / self.width
+
+    @property
+    def gas_height(self) -> float:
+        """The height of the gas the compaction starts from [m]."""
+        return self.solid_area / (self.gas_area_fraction * self.width)
+
+    @property
+    def neighbour_cell(self) -> float:
+        """The neighbour search's cell, 2 r_max + skin [m]: every side of the cell needs three."""
+        return 2.0 * max(self.radii) + _SKIN_FRACTION * min(self.radii)
+
+
+class CellMaterial(Strict):
+    """Contact properties of a periodic cell (no walls: no wall keys)."""
+
+    density: Positive = Field(2700.0, description="particle density [kg/m^3]")
+    kn: Positive = Field(1.0e8, description="normal stiffness [N/m per m of thickness]")
+    ks: Positive = Field(6.0e7, description="tangential (shear) stiffness [N/m per m of thickness]")
+    stiffness_convention: Literal["ball", "contact"] = Field(
+        "ball",
+        description="'ball': kn, ks are per body and combine in series at a contact as in PFC2D; "
+        "'contact': they are the contact stiffnesses themselves",
+    )
+    local_damping: float = Field(
+        0.7, ge=0.0, lt=1.0, description="PFC local (non-viscous) damping coefficient alpha in [0, 1) [-]"
+    )
+    normal_damping_ratio: float = Field(
+        0.0, ge=0.0, lt=1.0, description="normal dashpot as a fraction of critical damping [-]"
+    )
+    tangential_damping_ratio: float = Field(
+        0.0, ge=0.0, lt=1.0, description="tangential dashpot as a fraction of critical damping [-]"
+    )
+
+    def contact_stiffness(self) -> dict[str, float]:
+        """Contact stiffnesses [N/m] as `Material.contact_stiffness` gives them (the particle-wall ones,
+        kn_pw and ks_pw, equal the particle-particle ones: there are no walls)."""
+        f = 1.0 if self.stiffness_convention == "contact" else 0.5  # two equal balls in series
+        kn, ks = f * self.kn, f * self.ks
+        return {"kn_pp": kn, "ks_pp": ks, "kn_pw": kn, "ks_pw": ks}
+
+
+class CellServo(Strict):
+    gain: float = Field(
+        0.05,
+        gt=0.0,
+        le=0.5,
+        description="height servo: the fraction of the stress error, over the contact stiffness, corrected "
+        "per step as a strain of the cell (see simshear.core.periodic) [-]",
+    )
+    max_strain_rate: Positive = Field(
+        0.5, le=100.0, description="largest strain rate of the cell height while shearing [1/s]"
+    )
+
+
+class CellConsolidation(Strict):
+    friction: NonNegative = Field(1.0, description="interparticle friction while consolidating [-]")
+    normal_stress: Positive = Field(
+        130.0e3, description="normal stress sigma_yy held by the height servo [Pa]"
+    )
+    stress_tolerance: float = Field(
+        0.01, gt=0.0, lt=1.0, description="settled when |sigma_yy - target| / target is below this [-]"
+    )
+    unbalanced_force_ratio: float = Field(
+        1.0e-3,
+        gt=0.0,
+        lt=1.0,
+        description="settled when mean unbalanced force / mean contact force is below [-]",
+    )
+    max_time: Positive = Field(5.0, description="give up consolidating after this simulated time [s]")
+
+
+class CellShear(Strict):
+    friction: NonNegative = Field(0.4, description="interparticle friction while shearing [-]")
+    normal_stress: Positive = Field(
+        130.0e3, description="normal stress sigma_yy held by the height servo [Pa]"
+    )
+    shear_rate: Positive = Field(
+        0.05,
+        le=100.0,
+        description="shear rate of the cell (its images move at shear_rate x height) [1/s]; 0.05 is the "
+        "device's side_wall_rate",
+    )
+    target_shear_strain: float = Field(
+        0.15, gt=0.0, le=10.0, description="stop at this shear strain gamma [-]"
+    )
+
+
+class PeriodicShearConfig(Strict):
+    """Simple shear of a Lees-Edwards periodic cell (issue 14): no walls; the cell's height holds the
+    normal stress by servo, its images move at the shear rate; stress, strain rate and fabric are the
+    whole cell's (`simshear.scenes.periodic_shear`)."""
+
+    scene: Literal["periodic_shear"]
+    name: str = Field("periodic_shear", description="run label (" + NAME_RULE + ")")
+
+    _name = field_validator("name")(lambda cls, v: _plain_name(v))
+    seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
+    specimen: CellSpecimen = CellSpecimen()
+    material: CellMaterial = CellMaterial()
+    servo: CellServo = CellServo()
+    consolidation: CellConsolidation = CellConsolidation()
+    shear: CellShear = CellShear()
+    output: ShearOutput = ShearOutput()
+    numerics: Numerics = Numerics()
+
+    @model_validator(mode="after")
+    def _geometry(self) -> PeriodicShearConfig:
+        sp = self.specimen
+        e_min = densest_void_ratio(sp.radii)
+        if sp.void_ratio <= e_min:
+            raise ValueError(
+                f"specimen.void_ratio={sp.void_ratio} is below what any packing of these disks can reach "
+                f"(void ratio {e_min:.4f}, Florian's bound); allowed: above {e_min:.4f}"
+            )
+        need = 3.0 * sp.neighbour_cell
+        side = min(sp.width, sp.height)
+        if side < need:
+            raise ValueError(
+                f"specimen: a cell of {sp.n_particles} disks at void ratio {sp.void_ratio} and aspect ratio "
+                f"{sp.aspect_ratio} is {sp.width:.4g} m x {sp.height:.4g} m; every side must hold three "
+                f"neighbour cells (2 r_max + skin = {sp.neighbour_cell:.4g} m), at least {need:.4g} m, so that "
+                "each pair has one nearest image (two cutoffs and a margin); raise specimen.copies or "
+                "specimen.counts, or bring specimen.aspect_ratio closer to 1"
+            )
+        bad = [s for s in self.output.frame_strains if s > self.shear.target_shear_strain]
+        if bad:
+            raise ValueError(
+                f"output.frame_strains {bad} lie beyond shear.target_shear_strain="
+                f"{self.shear.target_shear_strain}; each must be between 0 and the target"
+            )
+        return self
+
+
+# ---------------------------------------------------------------------------------------------
 # particles scene
 
 
@@ -495,10 +699,12 @@ class ParticlesConfig(Strict):
 
 #: the config union: one model per scene, tagged by `scene` (a new scene adds its model here, and its
 #: module in simshear/scenes: see simshear.scenes.registry)
-Config = Annotated[SimpleShearConfig | ParticlesConfig | BiaxialConfig, Field(discriminator="scene")]
+Config = Annotated[
+    SimpleShearConfig | ParticlesConfig | BiaxialConfig | PeriodicShearConfig, Field(discriminator="scene")
+]
 _adapter: TypeAdapter = TypeAdapter(Config)
 #: a validated config of any scene
-AnyConfig = SimpleShearConfig | ParticlesConfig | BiaxialConfig
+AnyConfig = SimpleShearConfig | ParticlesConfig | BiaxialConfig | PeriodicShearConfig
 #: scene name -> its config model, from the union
 MODELS: dict[str, type[BaseModel]] = {
     get_args(m.model_fields["scene"].annotation)[0]: m for m in get_args(get_args(Config)[0])

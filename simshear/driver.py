@@ -281,8 +281,11 @@ class Driver:
         """Buffer one record of the observables (written at the next flush)."""
         self.writer.add_row(eng.step, eng.time, row)
 
-    def write_frame(self, eng: Engine, label: str = "", shear_strain: float = math.nan) -> None:
-        """Buffer one frame: every particle's fields, every contact, the walls' end points."""
+    def write_frame(
+        self, eng: Engine, label: str = "", shear_strain: float = math.nan, walls: np.ndarray | None = None
+    ) -> None:
+        """Buffer one frame: every particle's fields, every contact, the walls' end points (or `walls`
+        (W, 2, 2) [m], segments a scene without walls stores in their place, e.g. a periodic cell's sides)."""
         p = eng.particles
         c = eng.contacts()
         particles = {
@@ -292,7 +295,8 @@ class Driver:
             "angular_velocity": p.omega,
             "radius": p.radius,
         }
-        walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
+        if walls is None:
+            walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
         contacts = {name: getattr(c, name) for name in CONTACT_FIELDS}
         self.writer.add_frame(
             eng.step, eng.time, particles, contacts, walls, label=label, shear_strain=shear_strain

@@ -98,7 +98,15 @@ def frame_view(run: Run, k: int, frame: Frame | None = None, config=None) -> Fra
     i = np.asarray(c["i"], dtype=np.int64)
     j = np.asarray(c["j"], dtype=np.int64)
     point = np.asarray(c["point"], dtype=np.float64).reshape(-1, 2)
-    end = np.where((j >= 0)[:, None], pos[np.maximum(j, 0)], point)
+    # a particle contact's line runs from centre i along the normal through the contact point over the
+    # branch length |x_j - x_i| = r_i + r_j - overlap: to centre j, or in a periodic cell to the image
+    # of j that i touches (not across the cell to where j is stored)
+    rad = np.asarray(fr.particles["radius"], dtype=np.float64)
+    jj = np.maximum(j, 0)
+    arm = point - pos[i]
+    a_i = np.maximum(np.linalg.norm(arm, axis=1), 1e-300)
+    branch = rad[jj] + 2.0 * a_i - rad[i]  # r_i + r_j - overlap, the overlap being 2 (r_i - a_i)
+    end = np.where((j >= 0)[:, None], pos[i] + arm * (branch / a_i)[:, None], point)
     segments = np.stack([pos[i], end], axis=1) if len(i) else np.zeros((0, 2, 2))
     return FrameView(
         index=k,

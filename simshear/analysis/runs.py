@@ -122,11 +122,12 @@ def frame_centre(walls: np.ndarray, width: float, scene: str = "simple_shear") -
 
 def frame_fabric(run: Run, k: int, bins: float = 10.0, region: str = "circle") -> FabricResult:
     """Distributions and both fits (:func:`analyse_fabric`) of frame ``k``'s particle-particle contacts,
-    in the measurement circle (contact point inside, as the stored series) or in the whole specimen."""
+    in the measurement circle (contact point inside, as the stored series) or in the whole specimen (a
+    scene without a circle, a periodic cell, measures in the whole specimen for either region)."""
     fr = run.frame(k)
     c = fr.contacts
     mask = None
-    if region == "circle":
+    if region == "circle" and analysis_spec(run.scene).measurement_circle:
         cfg = run.config
         centre = frame_centre(fr.walls, cfg.specimen.width, run.scene)
         R = cfg.measurement.circle_radius
