@@ -55,7 +55,10 @@ def test_frame_view_lines_join_centres_and_wall_contacts_end_at_their_point(tiny
     pp = c["j"] >= 0
     assert pp.any() and (~pp).any()  # the tiny run has both kinds at gamma 0.02
     np.testing.assert_array_equal(v.segments[:, 0], pos[c["i"]])
-    np.testing.assert_array_equal(v.segments[pp, 1], pos[c["j"][pp]])
+    # the line runs from i along the normal over the branch length r_i + r_j - overlap (so that in a
+    # periodic cell it ends at the image of j that i touches): centre j up to round-off
+    scale = np.max(np.abs(pos))
+    np.testing.assert_allclose(v.segments[pp, 1], pos[c["j"][pp]], rtol=0, atol=1e-13 * scale)
     np.testing.assert_array_equal(v.segments[~pp, 1], c["point"][~pp])
     # the measurement circle sits at the centre of the specimen's parallelogram, as the scene measures it
     centre, R = measurement_circle(run, fr.walls)
