@@ -33,7 +33,7 @@ TINY = {
     "name": "tiny_periodic",
     "seed": 2,
     "specimen": {"counts": [40, 24, 13], "void_ratio": 0.24, "void_ratio_tolerance": 0.02},
-    "shear": {"shear_rate": 1.0, "target_shear_strain": 0.02},
+    "shear": {"shear_rate": 0.5, "target_shear_strain": 0.02},
     "output": {"series_interval": 1.0e-3, "frame_interval": 0.01, "frame_strains": [0.0, 0.01]},
 }
 

@@ -62,7 +62,8 @@ def shear_inertial_number(gamma, time, p, d_mean: float, density: float) -> dict
     if not I < QUASI_STATIC_I:
         res["warning"] = (
             f"inertial number I = {I:.3g} >= {QUASI_STATIC_I:g}: the shear is not quasi-static "
-            "(lower shear.side_wall_rate / shear.top_velocity or material.density)"
+            "(lower the rate of the shear stage: shear.side_wall_rate / shear.top_velocity, shear.shear_rate of a "
+            "periodic cell, compression.axial_strain_rate; or material.density)"
         )
     return res
 
