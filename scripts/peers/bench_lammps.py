@@ -1,11 +1,17 @@
 #!/usr/bin/env python3
 """Peer benchmark: LAMMPS (Debian `lammps` package) on simshear's sheared 2D packing.
 
+Two scenes (`--scene`): `device` (default; lammps_shear2d.in, its own packing built inside LAMMPS,
+the reference for simshear's wall scene) and `periodic` (lammps_periodic2d.in on the SAME packing as
+`scripts/bench_core.py --scene periodic`, written by it as a LAMMPS data file; timed steps and warm-up
+as bench_core's for that N, so both codes run the same strain).
+
 Stdlib only. Runs the matrix sizes x MPI ranks x repeats, interleaved (every configuration once per
 round, then the next round), and prints one JSON line per run and a Markdown table of medians.
 
     /work/main/.venv/bin/python scripts/peers/bench_lammps.py               # full matrix
     /work/main/.venv/bin/python scripts/peers/bench_lammps.py --sizes 467,5137 --repeats 3
+    .venv/bin/python scripts/peers/bench_lammps.py --scene periodic --sizes 467,5000,50000,200000
 
 The packing for each N is built once inside LAMMPS (mode prep of lammps_shear2d.in) and kept as a
 restart file in --workdir; every timed run starts from that same restart, runs a short untimed shear
@@ -28,6 +34,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 INPUT = HERE / "lammps_shear2d.in"
+INPUT_PERIODIC = HERE / "lammps_periodic2d.in"
+BENCH_CORE = HERE.parent / "bench_core.py"
 
 LOOP_RE = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")
 CPU_RE = re.compile(r"([0-9.]+)% CPU use with (\d+) MPI tasks")
@@ -36,6 +44,12 @@ RESULT_RE = re.compile(
     r"P_Pa=([0-9.eE+-]+) Pxy_Pa=([0-9.eE+-]+) strain=([0-9.eE+-]+)"
 )
 VERSION_RE = re.compile(r"^LAMMPS \((.+)\)", re.M)
+NEIGH_RE = re.compile(r"Neighbor list builds = (\d+)")
+
+
+def periodic_steps(n: int) -> tuple[int, int]:
+    """(timed, warm-up) steps of bench_core.py's periodic scene for N (its `default_steps`)."""
+    return max(100, min(20000, int(3e7 / n))), max(100, min(2000, int(1e7 / n)))
 
 
 def default_steps(n: int, work: float) -> int:
@@ -58,7 +72,19 @@ def run_lmp(cmd: list[str], log: Path) -> str:
     return out
 
 
+def prep_periodic(args, n: int) -> Path:
+    """The data file of bench_core.py's periodic packing of N (written by it unless present)."""
+    data = Path(args.workdir) / f"periodic_{n}.data"
+    if data.exists() and not args.force_prep:
+        return data
+    cmd = [args.python, str(BENCH_CORE), "--write-lammps", str(n), "--lammps-data", str(data)]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return data
+
+
 def prep(args, n: int) -> Path:
+    if args.scene == "periodic":
+        return prep_periodic(args, n)
     restart = Path(args.workdir) / f"pack_{n}.restart"
     if restart.exists() and not args.force_prep:
         return restart
@@ -92,31 +118,30 @@ def prep(args, n: int) -> Path:
 
 
 def timed_run(args, n: int, ranks: int, steps: int, restart: Path, rep: int) -> dict:
-    log = Path(args.workdir) / f"run_{n}_np{ranks}_rep{rep}.out"
-    cmd = mpi_cmd(args, ranks) + [
-        "-in",
-        str(INPUT),
-        "-log",
-        "none",
-        "-var",
-        "mode",
-        "run",
-        "-var",
-        "N",
-        str(n),
-        "-var",
-        "restart",
-        str(restart),
-        "-var",
-        "steps",
-        str(steps),
-        "-var",
-        "warm",
-        str(args.warm),
-        "-var",
-        "newton",
-        args.newton,
-    ]
+    log = Path(args.workdir) / f"run_{args.scene}_{n}_np{ranks}_rep{rep}.out"
+    if args.scene == "periodic":
+        settings = {
+            "data": restart,
+            "steps": steps,
+            "warm": args.warm if args.warm_set else periodic_steps(n)[1],
+            "rate": args.shear_rate,
+            "skin": args.skin,
+            "newton": args.newton,
+        }
+        inp = INPUT_PERIODIC
+    else:
+        settings = {
+            "mode": "run",
+            "N": n,
+            "restart": restart,
+            "steps": steps,
+            "warm": args.warm,
+            "newton": args.newton,
+        }
+        inp = INPUT
+    cmd = mpi_cmd(args, ranks) + ["-in", str(inp), "-log", "none"]
+    for k, v in settings.items():
+        cmd += ["-var", k, str(v)]
     load_before = os.getloadavg()[0]
     out = run_lmp(cmd, log)
     timed = out.split("TIMED_RUN_BEGIN", 1)[1].split("TIMED_RUN_END", 1)[0]
@@ -127,8 +152,11 @@ def timed_run(args, n: int, ranks: int, steps: int, restart: Path, rep: int) -> 
     cpu = CPU_RE.search(timed)
     res = RESULT_RE.search(out)
     ver = VERSION_RE.search(out)
+    nb = NEIGH_RE.search(timed)
     rec = {
         "engine": "lammps",
+        "scene": args.scene,
+        "neighbor_builds": int(nb.group(1)) if nb else None,
         "version": ver.group(1) if ver else None,
         "n": natoms,
         "ranks": procs,
@@ -218,7 +246,16 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--work", type=float, default=1e8, help="target particle-steps per timed run")
     ap.add_argument("--steps", type=int, default=0, help="fixed timed steps for every N (0: from --work)")
-    ap.add_argument("--warm", type=int, default=200, help="untimed shear steps before the timed run")
+    ap.add_argument(
+        "--warm",
+        type=int,
+        default=None,
+        help="untimed shear steps before the timed run (200; periodic: bench_core's)",
+    )
+    ap.add_argument("--scene", default="device", choices=["device", "periodic"])
+    ap.add_argument("--shear-rate", type=float, default=1.0, help="periodic scene: shear rate, 1/s")
+    ap.add_argument("--skin", type=float, default=0.0009, help="periodic scene: neighbour skin, m")
+    ap.add_argument("--python", default=sys.executable, help="periodic scene: python that runs bench_core.py")
     ap.add_argument("--workdir", default="/tmp/simshear_lammps")
     ap.add_argument("--lmp", default="lmp")
     ap.add_argument("--mpirun", default="mpirun")
@@ -234,6 +271,9 @@ def main() -> int:
         help="only print the table from JSON lines written earlier (e.g. by --jsonl)",
     )
     args = ap.parse_args()
+    args.warm_set = args.warm is not None
+    if args.warm is None:
+        args.warm = 200
     if args.summarize:
         return summarize(args.summarize)
 
@@ -246,7 +286,10 @@ def main() -> int:
     ranks = [int(x) for x in args.ranks.split(",") if x]
 
     restarts = {n: prep(args, n) for n in sizes}
-    steps = {n: (args.steps or default_steps(n, args.work)) for n in sizes}
+    if args.scene == "periodic":
+        steps = {n: (args.steps or periodic_steps(n)[0]) for n in sizes}
+    else:
+        steps = {n: (args.steps or default_steps(n, args.work)) for n in sizes}
 
     records: list[dict] = []
     jf = open(args.jsonl, "a") if args.jsonl else None
