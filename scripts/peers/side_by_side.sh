@@ -7,7 +7,8 @@
 #   python3 scripts/peers/side_by_side_table.py runs.jsonl
 # SCENE: device (default: simshear's wall scene beside lammps_shear2d.in's periodic shear, each with its
 # own packing), periodic (both codes on bench_core.py's periodic packing, lammps_periodic2d.in, simple
-# shear at 1 /s at FIXED height in both: LAMMPS has no counterpart of simshear's height servo), or both.
+# shear at 1 /s at FIXED height in both: LAMMPS has no counterpart of simshear's height servo; one timed run
+# each, so that both codes reach the same strain and state), or both.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
@@ -25,7 +26,7 @@ for round in $(seq "$ROUNDS"); do
     set -- $pair
     for t in 1 2; do
       if [ "$1" = periodic ]; then
-        $PY scripts/bench_core.py --scene periodic --fixed-height --n "$2" --threads "$t" --json \
+        $PY scripts/bench_core.py --scene periodic --fixed-height --n "$2" --threads "$t" --repeats 1 --json \
           | sed "s/^{/{\"engine\": \"simshear\", \"round\": $round, /"
         $PY scripts/peers/bench_lammps.py --scene periodic --python "$PY" --sizes "$3" --ranks "$t" --repeats 1 \
           2>/dev/null | grep '^{' | sed "s/^{/{\"round\": $round, /"

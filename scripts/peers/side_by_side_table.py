@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Markdown tables of an interleaved simshear/LAMMPS run (`side_by_side.sh`): medians per scene, engine,
-size and thread/rank count, and the ratios that the performance targets are stated in. Scene "device":
+size and thread/rank count, and the ratios that the performance targets are stated in (medians of the
+per-round ratios). Scene "device":
 simshear's wall scene beside LAMMPS's lammps_shear2d.in; "periodic": both on bench_core.py's periodic
 packing (lammps_periodic2d.in). Runs written before the periodic scene existed have no "scene" field
 and count as "device".
@@ -40,6 +41,7 @@ def scene_of(r: dict) -> str:
 def main(path: str) -> int:
     runs = defaultdict(list)
     extra = defaultdict(list)
+    by_round = defaultdict(dict)
     for line in open(path, encoding="utf-8"):
         line = line.strip()
         if not line.startswith("{"):
@@ -50,10 +52,21 @@ def main(path: str) -> int:
         key = (scene_of(r), eng, size_class(r["n"]), par)
         runs[key].append(float(r["us_per_particle_step"]))
         extra[key].append(r)
+        if "round" in r:
+            by_round[key][r["round"]] = float(r["us_per_particle_step"])
 
     def med(k):
         v = runs.get(k)
         return statistics.median(v) if v else float("nan")
+
+    def ratio(num, den):
+        """Median over rounds of num/den measured in the same round (the machine drifts between rounds);
+        the ratio of the medians when the runs carry no round."""
+        a, b = by_round.get(num, {}), by_round.get(den, {})
+        common = sorted(set(a) & set(b))
+        if common:
+            return statistics.median(a[k] / b[k] for k in common)
+        return med(num) / med(den)
 
     def cell(k):
         v = runs.get(k)
@@ -64,7 +77,10 @@ def main(path: str) -> int:
         if not sizes:
             continue
         rounds = max(len(v) for k, v in runs.items() if k[0] == scene)
-        print(f"Scene {scene}: us per particle-step, median of {rounds} interleaved rounds (min-max)\n")
+        print(
+            f"Scene {scene}: us per particle-step, median of {rounds} interleaved rounds (min-max); "
+            "ratios: median of the per-round ratios\n"
+        )
         print(
             "| N (simshear / LAMMPS) | simshear 1 thread | LAMMPS 1 rank | LAMMPS/simshear 1 core "
             "| simshear 2 threads | LAMMPS 2 ranks | LAMMPS/simshear 2 cores "
@@ -72,12 +88,11 @@ def main(path: str) -> int:
         )
         print("|---|---|---|---|---|---|---|---|---|")
         for size in sizes:
-            s1, l1 = med((scene, "simshear", size, 1)), med((scene, "lammps", size, 1))
-            s2, l2 = med((scene, "simshear", size, 2)), med((scene, "lammps", size, 2))
+            s1, l1 = (scene, "simshear", size, 1), (scene, "lammps", size, 1)
+            s2, l2 = (scene, "simshear", size, 2), (scene, "lammps", size, 2)
             print(
-                f"| {NAMES[scene][size]} | {cell((scene, 'simshear', size, 1))} | {cell((scene, 'lammps', size, 1))} "
-                f"| {l1 / s1:.2f} | {cell((scene, 'simshear', size, 2))} | {cell((scene, 'lammps', size, 2))} "
-                f"| {l2 / s2:.2f} | {s1 / s2:.2f} | {l1 / l2:.2f} |"
+                f"| {NAMES[scene][size]} | {cell(s1)} | {cell(l1)} | {ratio(l1, s1):.2f} | {cell(s2)} | {cell(l2)} "
+                f"| {ratio(l2, s2):.2f} | {ratio(s1, s2):.2f} | {ratio(l1, l2):.2f} |"
             )
         if scene == "periodic":
             print()
