@@ -27,6 +27,7 @@ from pydantic import (
     TypeAdapter,
     ValidationError,
     field_validator,
+    model_serializer,
     model_validator,
 )
 
@@ -61,6 +62,44 @@ class Strict(BaseModel):
 # Shared sections
 
 
+class Rolling(Strict):
+    """Rolling resistance (off unless this section is given): an elastic-plastic rolling spring
+    (Iwashita & Oda 1998; Jiang et al. 2005; Ai et al. 2011, "type C" without its dashpot) at every
+    particle-particle and particle-wall contact, in every stage. The rolling moment follows the relative
+    rotation with stiffness k_r = stiffness_factor x ks x R_eff^2 [N m/rad per m of thickness], ks the
+    contact's shear stiffness and R_eff = r_i r_j / (r_i + r_j) (r_i on a wall), and is limited to
+    friction x R_eff x the normal force."""
+
+    friction: NonNegative = Field(
+        description="rolling friction coefficient mu_r: the rolling moment is at most mu_r R_eff fn [-]; "
+        "0.05-0.1 is typical of angular grains"
+    )
+    wall_friction: NonNegative | None = Field(
+        None,
+        description="particle-wall rolling friction coefficient [-]; the value of `friction` when omitted",
+    )
+    stiffness_factor: Positive = Field(
+        2.0, description="beta of the rolling stiffness k_r = beta ks R_eff^2 (Iwashita-Oda, Ai: 1-3) [-]"
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _limit_given(cls, data: Any) -> Any:
+        if isinstance(data, dict) and "friction" not in data:
+            given = ", ".join(f"{k}={v!r}" for k, v in data.items()) or "nothing"
+            raise ValueError(
+                f"friction is missing (given: {given}): a rolling stiffness needs its limit; allowed: "
+                "friction, a number >= 0 (the rolling friction coefficient mu_r, e.g. 0.05), with "
+                "optional stiffness_factor (> 0, default 2) and wall_friction (>= 0)"
+            )
+        return data
+
+    def engine_parameters(self) -> dict[str, float]:
+        """The Engine's rolling arguments: beta_r, mur_pp, mur_pw [-]."""
+        wall = self.friction if self.wall_friction is None else self.wall_friction
+        return {"beta_r": self.stiffness_factor, "mur_pp": self.friction, "mur_pw": wall}
+
+
 class Material(Strict):
     """Contact properties shared by every scene (disks of unit thickness, as in PFC2D)."""
 
@@ -85,6 +124,22 @@ class Material(Strict):
     tangential_damping_ratio: float = Field(
         0.0, ge=0.0, lt=1.0, description="tangential dashpot as a fraction of critical damping [-]"
     )
+    rolling: Rolling | None = Field(
+        None,
+        description="rolling resistance (a section: friction, stiffness_factor, wall_friction); none when omitted",
+    )
+
+    @model_serializer(mode="wrap")
+    def _without_rolling_off(self, handler):
+        # a config without rolling resistance dumps (and hashes) as it did before the key existed
+        out = handler(self)
+        if self.rolling is None:
+            out.pop("rolling", None)
+        return out
+
+    def rolling_parameters(self) -> dict[str, float]:
+        """The Engine's rolling arguments (beta_r, mur_pp, mur_pw; empty without rolling resistance)."""
+        return {} if self.rolling is None else self.rolling.engine_parameters()
 
     def contact_stiffness(self) -> dict[str, float]:
         """Contact stiffnesses [N/m] for particle-particle (pp) and particle-wall (pw) contacts."""

@@ -64,6 +64,8 @@ _SCALARS = (
     "threads",
     "dt_crit",
 )
+#: the rolling-resistance scalars, checkpointed beside _SCALARS (0 in a checkpoint from before them)
+_ROLLING_SCALARS = ("mur_pp", "mur_pw", "beta_r")
 
 
 class Engine:
@@ -76,6 +78,10 @@ class Engine:
     kn_pp, ks_pp : particle-particle normal / tangential stiffness, N/m.
     mu_pp : particle-particle friction coefficient, -. Can be changed between calls to `run`.
     kn_pw, ks_pw, mu_pw : particle-wall values (default: the particle-particle ones).
+    beta_r : rolling stiffness factor, -: rolling resistance with k_r = beta_r ks R_eff^2 N m/rad
+        (ks of the contact, R_eff = r_i r_j / (r_i + r_j), r_i on a wall); 0 (default) = none.
+    mur_pp, mur_pw : rolling friction coefficients, -: the rolling moment is limited to
+        mur R_eff kn overlap (default for walls: mur_pp). Need beta_r > 0.
     beta_n, beta_t : normal / tangential dashpot as a fraction of critical damping, -
         (c = 2 beta sqrt(m_eff k)); 0 = no dashpot.
     alpha : PFC local damping coefficient in [0, 1), -.
@@ -116,6 +122,9 @@ class Engine:
         bbox=None,
         n_contacts: int = 6,
         reorder: bool = True,
+        beta_r: float = 0.0,
+        mur_pp: float = 0.0,
+        mur_pw: float | None = None,
     ):
         walls = Walls.empty() if walls is None else walls.copy()
         if particles.n < 1:
@@ -127,6 +136,7 @@ class Engine:
         for name in ("kn_pp", "ks_pp", "kn_pw", "ks_pw"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0 N/m, got {getattr(self, name)}")
+        self._set_rolling(beta_r, mur_pp, mur_pw)
         self.beta_n, self.beta_t, self.alpha = float(beta_n), float(beta_t), float(alpha)
         if not 0.0 <= self.alpha < 1.0:
             raise ValueError(f"alpha (local damping) must be in [0, 1), got {alpha}")
@@ -153,7 +163,7 @@ class Engine:
         self._derive_inverse()
 
         self.dt_crit = self.stability_limit(
-            self.particles, self.kn_pp, self.ks_pp, self.kn_pw, self.ks_pw, n_contacts
+            self.particles, self.kn_pp, self.ks_pp, self.kn_pw, self.ks_pw, n_contacts, self.beta_r
         )
         self.dt = self._choose_dt(dt, dt_factor)
 
@@ -170,6 +180,39 @@ class Engine:
         self.energy_ref = np.array([self.kinetic_energy(), self.elastic_energy()])
 
     # ------------------------------------------------------------------ set-up helpers
+    def _set_rolling(self, beta_r, mur_pp, mur_pw):
+        self.beta_r, self.mur_pp = float(beta_r), float(mur_pp)
+        self.mur_pw = self.mur_pp if mur_pw is None else float(mur_pw)
+        for name in ("beta_r", "mur_pp", "mur_pw"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ValueError(f"{name} (rolling resistance) must be a finite number >= 0, got {v}")
+        if self.beta_r == 0 and (self.mur_pp > 0 or self.mur_pw > 0):
+            raise ValueError(
+                f"mur_pp = {self.mur_pp}, mur_pw = {self.mur_pw} (rolling friction) need a rolling "
+                "stiffness: beta_r > 0 (k_r = beta_r ks R_eff^2)"
+            )
+
+    @property
+    def rolling(self) -> bool:
+        """Rolling resistance is on (beta_r > 0)."""
+        return self.beta_r > 0
+
+    def set_rolling(self, beta_r: float, mur_pp: float, mur_pw: float | None = None) -> float:
+        """Switch rolling resistance on (beta_r > 0) or off (0) between calls to `run`: stiffness factor
+        beta_r [-], rolling friction mur_pp, mur_pw [-] (as in the constructor). The stability limit
+        follows (a rolling spring lowers it); the timestep is left as it is: call `set_timestep` next.
+        The rolling springs already stored are kept (zero if it was off). Returns the new dt_crit [s]."""
+        old = self.stability_limit(
+            self.particles, self.kn_pp, self.ks_pp, self.kn_pw, self.ks_pw, 6, self.beta_r
+        )
+        self._set_rolling(beta_r, mur_pp, mur_pw)
+        new = self.stability_limit(
+            self.particles, self.kn_pp, self.ks_pp, self.kn_pw, self.ks_pw, 6, self.beta_r
+        )
+        self.dt_crit *= new / old  # a ratio: keeps the n_contacts and mass scaling of the present limit
+        return self.dt_crit
+
     def _derive_inverse(self):
         p = self.particles
         self._invm = np.where(p.fixed, 0.0, 1.0 / p.mass)
@@ -236,6 +279,10 @@ class Engine:
             ymin=box[1],
             xmax=box[2],
             ymax=box[3],
+            mur_pp=self.mur_pp,
+            krf_pp=self.beta_r * self.ks_pp,
+            mur_pw=self.mur_pw,
+            krf_pw=self.beta_r * self.ks_pw,
         )
 
     def _bodies(self) -> Bodies:
@@ -384,10 +431,12 @@ class Engine:
         kn_pw: float | None = None,
         ks_pw: float | None = None,
         n_contacts: int = 6,
+        beta_r: float = 0.0,
     ) -> float:
-        """The stability limit `dt_crit` [s] that an engine of these particles (fixed ones excluded) and
-        contact stiffnesses [N/m] has, without building one: what `simshear.plan` checks and prints
-        before a run (the constructor computes its `dt_crit` from the same arguments)."""
+        """The stability limit `dt_crit` [s] that an engine of these particles (fixed ones excluded),
+        contact stiffnesses [N/m] and rolling stiffness factor beta_r [-] has, without building one: what
+        `simshear.plan` checks and prints before a run (the constructor computes its `dt_crit` from the
+        same arguments)."""
         kn_pw = kn_pp if kn_pw is None else kn_pw
         ks_pw = ks_pp if ks_pw is None else ks_pw
         return critical_timestep(
@@ -398,6 +447,7 @@ class Engine:
             max(float(ks_pp), float(ks_pw)),
             n_contacts,
             particles.fixed,
+            beta_r,
         )
 
     def warmup(self) -> float:
@@ -478,14 +528,17 @@ class Engine:
         )
 
     def elastic_energy(self) -> float:
-        """Energy stored in the contact springs, sum fn^2/(2 kn) + ft^2/(2 ks) (J per m)."""
+        """Energy stored in the contact springs, sum fn^2/(2 kn) + ft^2/(2 ks) (+ M_r^2/(2 k_r) with
+        rolling resistance) (J per m)."""
         return float(self._evaluate()[1])
 
     def energy(self) -> dict:
         """Energy budget since construction (J per m of thickness):
-        boundary_work + gravity_work = d_kinetic + d_elastic + friction + damping + dashpot + error."""
+        boundary_work + gravity_work = d_kinetic + d_elastic + friction + damping + dashpot (+ rolling,
+        the plastic rolling dissipation, a key only with rolling resistance) + error."""
         ek, eel = self.kinetic_energy(), self.elastic_energy()
-        out = {name: float(self._energy[0][name]) for name in ENERGY_FIELDS}
+        names = [f for f in ENERGY_FIELDS if self.rolling or f != "rolling"]
+        out = {name: float(self._energy[0][name]) for name in names}
         out.update(
             {
                 "kinetic": ek,
@@ -502,6 +555,7 @@ class Engine:
             - out["friction"]
             - out["damping"]
             - out["dashpot"]
+            - out.get("rolling", 0.0)
         )
         return out
 
@@ -520,14 +574,15 @@ class Engine:
             for f in fields(obj):
                 d[f"{prefix}/{f.name}"] = getattr(obj, f.name).copy()
         d["ids"] = self.ids.copy()
-        # the layouts of schema 1: energy_acc (5,) and ist (6,) in the field order of ENERGY and COUNTERS
+        # the layouts of schema 1: energy_acc (6,) (5 before the rolling term) and ist (6,) in the field
+        # order of ENERGY and COUNTERS
         d["energy_acc"] = np.array([self._energy[0][f] for f in ENERGY_FIELDS])
         d["energy_ref"] = self.energy_ref.copy()
         d["clock"] = np.array([self._ctr[0]["time"]])
         d["ist"] = np.array([self._ctr[0][f] for f in COUNTER_FIELDS], dtype=np.int64)
         d["gravity"] = self.gravity.copy()
         d["bbox"] = np.full(4, np.nan) if self.bbox is None else self.bbox.copy()
-        for k in _SCALARS:
+        for k in _SCALARS + _ROLLING_SCALARS:
             d[k] = np.array(getattr(self, k))
         return d
 
@@ -543,13 +598,18 @@ class Engine:
 
         e.particles = grab(Particles, "particles")
         e.walls = grab(Walls, "walls")
-        e.history = grab(ContactHistory, "history")
+        e.history = _grab_history(d)
         e._scratch = ContactHistory.allocate(
             e.particles.n, e.walls.n, e.history.slots, e.history.wc_p.shape[0]
         )
         e.ids = np.array(d["ids"])
         e._energy = np.zeros(1, dtype=ENERGY)
-        for f, v in zip(ENERGY_FIELDS, np.asarray(d["energy_acc"]), strict=True):
+        acc = np.asarray(d["energy_acc"])
+        if acc.shape[0] not in (len(ENERGY_FIELDS) - 1, len(ENERGY_FIELDS)):
+            raise ValueError(
+                f"checkpoint energy_acc has {acc.shape[0]} values, expected {len(ENERGY_FIELDS)}"
+            )
+        for f, v in zip(ENERGY_FIELDS, acc, strict=False):  # 5 values: from before the rolling term
             e._energy[f] = v
         e.energy_ref = np.array(d["energy_ref"])
         e._ctr = np.zeros(1, dtype=COUNTERS)
@@ -563,10 +623,27 @@ class Engine:
         for k in _SCALARS:
             v = d[k].item()
             setattr(e, k, int(v) if k == "threads" else float(v))
+        for k in _ROLLING_SCALARS:
+            setattr(e, k, float(d[k].item()) if k in d else 0.0)
         e._acc = np.zeros((e.particles.n, 3))
         e.compile_s = None
         e._derive_inverse()
         return e
+
+
+def _grab_history(d: dict) -> ContactHistory:
+    """The contact history of a checkpoint; arrays added later (`ContactHistory.LATER`, the rolling
+    springs) are zeros when the checkpoint is from before them."""
+    out = {}
+    for f in fields(ContactHistory):
+        key = f"history/{f.name}"
+        if key in d:
+            out[f.name] = np.array(d[key])
+        elif f.name in ContactHistory.LATER:
+            out[f.name] = np.zeros_like(np.asarray(d[key.replace("mr", "ft")]))
+        else:
+            raise KeyError(key)
+    return ContactHistory(**out)
 
 
 _WARM: set[int] = set()

@@ -8,8 +8,8 @@ Three dataclasses:
 - `Particles`: per-disk kinematics and properties;
 - `Walls`: finite segments with rounded ends, their motion (prescribed, servo, follow) and the
   per-step record of the force they receive;
-- `ContactHistory`: the half Verlet list with a tangential spring beside each slot, and the
-  particle-wall candidate list with its springs.
+- `ContactHistory`: the half Verlet list with a tangential (and a rolling) spring beside each slot, and
+  the particle-wall candidate list with its springs.
 """
 
 from __future__ import annotations
@@ -208,9 +208,12 @@ class ContactHistory:
         rotated by +90 deg), as a force on j. Stored as a scalar on the current tangent, so it turns with
         the contact normal (in 2D this is the exact rotation of the spring into the new tangent line).
         Zero for slots not in contact. Carried over a rebuild by matching the partner index.
+    mr : (N, S) float64, N m. Rolling spring of the pair: the rolling moment on i (j receives -mr); zero
+        without rolling resistance. Carried over like ft.
     x_build : (N, 2) float64, m. Positions at the last rebuild (displacement criterion).
     wc_p, wc_w : (C,) int32. Particle-wall candidates (particle, wall), sorted by particle then wall.
     wc_ft : (C,) float64, N. Tangential spring of the candidate, as a force on the wall along t.
+    wc_mr : (C,) float64, N m. Rolling spring of the candidate: the rolling moment on the particle.
     wc_n : (1,) int64. Number of used candidates.
     wall_disp : (W,) float64, m. Bound on each wall's displacement since the last rebuild.
     """
@@ -218,12 +221,17 @@ class ContactHistory:
     nbr: np.ndarray
     cnt: np.ndarray
     ft: np.ndarray
+    mr: np.ndarray
     x_build: np.ndarray
     wc_p: np.ndarray
     wc_w: np.ndarray
     wc_ft: np.ndarray
+    wc_mr: np.ndarray
     wc_n: np.ndarray
     wall_disp: np.ndarray
+
+    #: arrays added after checkpoints were first written: restored as zeros from a checkpoint without them
+    LATER = ("mr", "wc_mr")
 
     @classmethod
     def allocate(cls, n: int, nwalls: int, slots: int, wall_capacity: int) -> ContactHistory:
@@ -231,10 +239,12 @@ class ContactHistory:
             nbr=np.full((n, slots), -1, dtype=np.int32),
             cnt=np.zeros(n, dtype=np.int32),
             ft=np.zeros((n, slots)),
+            mr=np.zeros((n, slots)),
             x_build=np.zeros((n, 2)),
             wc_p=np.zeros(wall_capacity, dtype=np.int32),
             wc_w=np.zeros(wall_capacity, dtype=np.int32),
             wc_ft=np.zeros(wall_capacity),
+            wc_mr=np.zeros(wall_capacity),
             wc_n=np.zeros(1, dtype=np.int64),
             wall_disp=np.zeros(nwalls),
         )
@@ -252,11 +262,13 @@ class ContactHistory:
         out = ContactHistory.allocate(n, self.wall_disp.shape[0], s2, c2)
         out.nbr[:, :s] = self.nbr
         out.ft[:, :s] = self.ft
+        out.mr[:, :s] = self.mr
         out.cnt[:] = self.cnt
         out.x_build[:] = self.x_build
         out.wc_p[:c] = self.wc_p
         out.wc_w[:c] = self.wc_w
         out.wc_ft[:c] = self.wc_ft
+        out.wc_mr[:c] = self.wc_mr
         out.wc_n[:] = self.wc_n
         out.wall_disp[:] = self.wall_disp
         return out
@@ -274,6 +286,8 @@ class ContactList:
     ft : (M,) float64, N. Tangential force along t = normal rotated by +90 deg.
     sliding : (M,) bool. The Coulomb slider is active.
     overlap : (M,) float64, m.
+    moment : (M,) float64, N m. Rolling moment on i (j, or the wall, receives -moment); 0 without
+        rolling resistance.
 
     The force exerted BY i ON j is F = fn normal + ft t; the force on i is -F. With l = x_j - x_i the
     branch vector, sigma_ab = (1/A) sum F_a l_b is compression-positive.
@@ -287,6 +301,7 @@ class ContactList:
     ft: np.ndarray
     sliding: np.ndarray
     overlap: np.ndarray
+    moment: np.ndarray
 
     def __len__(self) -> int:
         return self.i.shape[0]

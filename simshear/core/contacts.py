@@ -22,6 +22,18 @@ the restitution coefficient is first order in dt (about 10% off at 8 steps per c
 
 with cn = 2 beta_n sqrt(m_eff kn), ct = 2 beta_t sqrt(m_eff ks), m_eff = 1/(1/m_i + 1/m_j). The
 Coulomb limit uses the elastic normal force so that the slider never sees the dashpot.
+
+Optional rolling resistance (`rolling_contact`; off unless the stiffness factor is > 0): an elastic-
+plastic rolling spring (Iwashita & Oda 1998; Jiang et al. 2005; Ai et al. 2011, "type C" without its
+dashpot). M_r is the moment ON i (j receives -M_r, a wall records it):
+
+    M_r_spring = M_r_old - k_r (omega_i - omega_j) dt      (omega_j: the wall's spin for a wall)
+    |M_r_spring| > mu_r R_eff kn overlap  ->  rolling: M_r = +-mu_r R_eff kn overlap
+    k_r = beta ks R_eff^2 [N m/rad per m],  R_eff = r_i r_j / (r_i + r_j)  (r_i on a wall)
+
+so a relative spin of i against j is resisted (omega_i > omega_j makes M_r on i negative). The rolling
+dissipation is |M_r| x the part of the rotation increment the spring did not store, its elastic energy
+M_r^2 / (2 k_r). Objective in 2D: a rigid rotation of the pair spins both disks alike.
 """
 
 from __future__ import annotations
@@ -52,6 +64,18 @@ def linear_contact(overlap, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt):
         dfric = flim * abs(ftr - fts) / ks
         return fn, fts, fts, True, dfric, cn * vnd * vnd * dt
     return fn, ftr - ct * vtd, ftr, False, 0.0, (cn * vnd * vnd + ct * vtd * vtd) * dt
+
+
+@njit(**JIT_INLINE)
+def rolling_contact(m_old, wrel, kr, mlim, dt):
+    """The rolling spring of one contact, one step: m_old N m (stored, on i), wrel = omega_i - omega_j
+    rad/s, kr N m/rad (> 0), mlim = mu_r R_eff fn_el N m (>= 0), dt s. Returns (M_r N m on i, to store
+    and apply; d_rolling J, the plastic rolling dissipation)."""
+    m = m_old - kr * wrel * dt
+    if m * m > mlim * mlim:
+        ms = mlim if m > 0.0 else -mlim
+        return ms, mlim * abs(m - ms) / kr
+    return m, 0.0
 
 
 @njit(**JIT_INLINE)

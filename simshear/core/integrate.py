@@ -63,7 +63,9 @@ def advance_one(fx, fy, mz, vx, vy, w, x, y, xb, yb, m, im, iI, alpha, gx, gy, g
     return fx, fy, vxn, vyn, wn, xn, yn, wg, wd, ex * ex + ey * ey
 
 
-def critical_timestep(mass, inertia, radius, kn, ks, n_contacts: int = 6, fixed=None) -> float:
+def critical_timestep(
+    mass, inertia, radius, kn, ks, n_contacts: int = 6, fixed=None, beta_r: float = 0.0
+) -> float:
     """Stability limit of the central-difference scheme for disks on linear springs, in s.
 
     The leapfrog is stable for a mode of angular frequency w when dt < 2 / w. The highest frequency of
@@ -82,8 +84,20 @@ def critical_timestep(mass, inertia, radius, kn, ks, n_contacts: int = 6, fixed=
     k_sum = n kn is sqrt((kn + 3 ks) / (2 kn)) = 1.18x larger than this bound for kn = 1e8, ks = 6e7
     (PFC then applies a safety factor of its own).
 
+    Rolling resistance (beta_r > 0) adds a rolling component per contact, a relative rotation with
+    stiffness k_r = beta_r ks R_eff^2 <= beta_r ks r_p^2 (R_eff <= r_p, for walls too). Its row couples
+    to the rolling rows of the contacts at p with k_r / I_p and to their tangential rows with
+    sqrt(k_r ks) r_p / I_p, which the tangential rows see as well, so with rho = ks r_p^2 / I_p:
+
+        tangential row: (kn + ks) / m_p + rho (1 + sqrt(beta_r)),   rolling row: rho (sqrt(beta_r) + beta_r)
+
+    and lam_p is the larger: for disks with kn/ks = 5/3, beta_r = 1, 2, 3 lower dt_crit by 16%, 21%, 30%.
+    (The bound is conservative: a pair of equal disks counter-rotating on its rolling spring has
+    w^2 = beta_r ks / m, below the 6 ks / m of its tangential mode for beta_r < 6.)
+
     mass (N,) kg, inertia (N,) kg m^2, radius (N,) m, kn, ks N/m (the largest contact stiffnesses);
-    fixed (N,) bool: fixed particles are excluded (unless all are fixed).
+    fixed (N,) bool: fixed particles are excluded (unless all are fixed); beta_r - the rolling
+    stiffness factor (0: no rolling resistance).
     """
     mass = np.asarray(mass, dtype=np.float64)
     inertia = np.asarray(inertia, dtype=np.float64)
@@ -92,6 +106,10 @@ def critical_timestep(mass, inertia, radius, kn, ks, n_contacts: int = 6, fixed=
     if not np.any(sel):
         sel = ~sel
     lam = (kn + ks) / mass[sel] + ks * radius[sel] ** 2 / inertia[sel]
+    if beta_r > 0:
+        rho = ks * radius[sel] ** 2 / inertia[sel]
+        sb = math.sqrt(beta_r)
+        lam = np.maximum(lam + sb * rho, (sb + beta_r) * rho)
     w2 = 2.0 * n_contacts * float(np.max(lam))
     if w2 <= 0.0:
         return math.inf

@@ -26,7 +26,7 @@ import numpy as np
 Bodies = namedtuple("Bodies", "pos vel rot omg rad mass invm invI force moment acc")
 
 #: neighbour lists and history (see `simshear.state.ContactHistory` for shapes and units)
-Lists = namedtuple("Lists", "nbr cnt ft x_build wc_p wc_w wc_ft wc_n wall_disp")
+Lists = namedtuple("Lists", "nbr cnt ft mr x_build wc_p wc_w wc_ft wc_mr wc_n wall_disp")
 
 #: walls (see `simshear.state.Walls`): p0, p1 (W, 2) m, vel (W, 2) m/s, omega (W,) rad/s, pivot (W, 2) m,
 #: servo_dir (W, 2), servo_target (W,) N, servo_gain (W,), servo_vmax (W,) m/s, follow_rate (W,) 1/s,
@@ -38,11 +38,13 @@ WallSet = namedtuple(
 )
 
 #: a contact list being filled (capacity C): i, j (C,) int64 (j = -(k + 1) for wall k), point (C, 2) m,
-#: normal (C, 2), fn, ft (C,) N, sliding (C,) bool, overlap (C,) m; see `simshear.state.ContactList`
-Records = namedtuple("Records", "i j point normal fn ft sliding overlap")
+#: normal (C, 2), fn, ft (C,) N, sliding (C,) bool, overlap (C,) m, moment (C,) N m (the rolling moment
+#: on i); see `simshear.state.ContactList`
+Records = namedtuple("Records", "i j point normal fn ft sliding overlap moment")
 
-#: a contact law's parameters: kn, ks N/m, mu -, cbn, cbt = 2 beta sqrt(k) (times sqrt(m_eff): N s/m)
-Law = namedtuple("Law", "kn ks mu cbn cbt")
+#: a contact law's parameters: kn, ks N/m, mu -, cbn, cbt = 2 beta sqrt(k) (times sqrt(m_eff): N s/m);
+#: rolling resistance: mur - (the limit is mur R_eff fn), krf N/m (k_r = krf R_eff^2 N m/rad; 0: off)
+Law = namedtuple("Law", "kn ks mu cbn cbt mur krf")
 
 PARAMS = np.dtype(
     [
@@ -66,6 +68,11 @@ PARAMS = np.dtype(
         ("ymin", "f8"),
         ("xmax", "f8"),
         ("ymax", "f8"),
+        # rolling resistance (0: off): mur -, krf = stiffness factor x ks N/m (k_r = krf R_eff^2)
+        ("mur_pp", "f8"),
+        ("krf_pp", "f8"),
+        ("mur_pw", "f8"),
+        ("krf_pw", "f8"),
     ]
 )
 
@@ -74,7 +81,8 @@ COUNTER_FIELDS = ("step", "rebuild", "n_rebuild", "status", "need_slots", "need_
 COUNTERS = np.dtype([(f, "i8") for f in COUNTER_FIELDS] + [("time", "f8")])
 
 #: the energy budget's accumulators, J per m; the order is the layout of a checkpoint's "energy_acc"
-ENERGY_FIELDS = ("boundary_work", "gravity_work", "friction", "damping", "dashpot")
+#: ("rolling", the plastic rolling dissipation, was appended: a checkpoint without it has 5 values)
+ENERGY_FIELDS = ("boundary_work", "gravity_work", "friction", "damping", "dashpot", "rolling")
 ENERGY = np.dtype([(f, "f8") for f in ENERGY_FIELDS])
 
 
@@ -102,5 +110,6 @@ def records(capacity: int) -> Records:
         np.empty(c),
         np.empty(c),
         np.empty(c, np.bool_),
+        np.empty(c),
         np.empty(c),
     )

@@ -42,8 +42,8 @@ from simshear.core.pairs import advance_rows, pair_sweep
 from simshear.core.walls import move_walls, wall_sweep, zero_wall_records
 
 # columns of a chunk's tally (internal to this module)
-_T_FRICTION, _T_DASHPOT, _T_GRAVITY, _T_DAMPING, _T_DISP2 = 0, 1, 2, 3, 4
-_NTALLY = 5
+_T_FRICTION, _T_DASHPOT, _T_GRAVITY, _T_DAMPING, _T_DISP2, _T_ROLLING = 0, 1, 2, 3, 4, 5
+_NTALLY = 6
 
 
 @njit(**JIT)
@@ -130,12 +130,14 @@ def _chunk_step(
     e_v = 0.0
     e_g = 0.0
     e_d = 0.0
+    e_r = 0.0
     if c == 0:  # chunk 0 continues the budget: the serial loop adds in the order of a plain loop
         en = energy[0]
         e_f = en.friction
         e_v = en.dashpot
         e_g = en.gravity_work
         e_d = en.damping
+        e_r = en.rolling
     st = 0
     zero = np.int64(0)  # not the literal 0: every caller then shares one compiled sweep
     if w.p0.shape[0] > 0:
@@ -143,23 +145,26 @@ def _chunk_step(
         wm = wrec_m[c]
         wn = wrec_n[c]
         zero_wall_records(wf, wm, wn)
-        law = Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw)
-        df, dd, st, mw, e_el = wall_sweep(
+        law = Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw, p.mur_pw, p.krf_pw)
+        df, dd, dr, st, mw, e_el = wall_sweep(
             cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0
         )
         e_f += df
         e_v += dd
+        e_r += dr
     else:
         mw, e_el = zero, 0.0
-    i0, i1, law = bounds[c], bounds[c + 1], Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp)
-    e_f, e_v, e_g, e_d, st2, d2, m, e_el = pair_sweep(
-        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_el
+    i0, i1 = bounds[c], bounds[c + 1]
+    law = Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp, p.mur_pp, p.krf_pp)
+    e_f, e_v, e_g, e_d, e_r, st2, d2, m, e_el = pair_sweep(
+        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_r, e_el
     )
     tally[c, _T_FRICTION] = e_f
     tally[c, _T_DASHPOT] = e_v
     tally[c, _T_GRAVITY] = e_g
     tally[c, _T_DAMPING] = e_d
     tally[c, _T_DISP2] = d2
+    tally[c, _T_ROLLING] = e_r
     flags[c] = st2 if st2 != 0 else st
     return mw, m, e_el
 
@@ -187,6 +192,7 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
     e_v = 0.0
     e_g = 0.0
     e_d = 0.0
+    e_r = 0.0
     dmax2 = 0.0
     for c in range(nchunk):
         i1 = bounds[c + 1]
@@ -198,6 +204,7 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
         e_v += tally[c, _T_DASHPOT]
         e_g += tally[c, _T_GRAVITY]
         e_d += tally[c, _T_DAMPING]
+        e_r += tally[c, _T_ROLLING]
         dmax2 = max(dmax2, tally[c, _T_DISP2])
         if flags[c] != 0:
             status = flags[c]
@@ -212,6 +219,7 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
     en.dashpot = e_v
     en.gravity_work = e_g
     en.damping = e_d
+    en.rolling = e_r
     if nw > 0:
         en.boundary_work += move_walls(w, h.wall_disp, p.kn_pw, p.dt)
     k = ctr[0]

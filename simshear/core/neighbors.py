@@ -4,7 +4,8 @@ of slots per particle) and the particle-wall candidate list, both with a skin.
 A pair (i, j) is listed when |x_j - x_i| < r_i + r_j + skin, a particle-wall candidate when the
 distance to the segment is < r_i + skin. The lists stay valid while no particle has moved more than
 skin/2 and no particle plus wall moved more than skin together since the build; the step loop checks
-that and rebuilds. The tangential spring beside each slot is carried over by matching the partner.
+that and rebuilds. The tangential spring (and the rolling spring) beside each slot is carried over by
+matching the partner.
 
 Particles are put in cell order once at setup (`spatial_order`): rows of cells, so that the partners
 j > i of i lie within about two rows of cells after i in memory, which keeps the sweep cache-resident
@@ -91,9 +92,12 @@ def build_rows(
     nbr_new,
     cnt_new,
     ft_new,
+    mr_old,
+    mr_new,
 ):
-    """Half Verlet rows i0..i1-1 into nbr_new/ft_new (springs carried from the old rows). Returns the
-    largest number of partners any of these rows needed (> slots means overflow)."""
+    """Half Verlet rows i0..i1-1 into nbr_new/ft_new/mr_new (tangential and rolling springs carried
+    from the old rows). Returns the largest number of partners any of these rows needed (> slots means
+    overflow)."""
     slots = nbr_new.shape[1]
     need = 0
     for i in range(i0, i1):
@@ -117,11 +121,14 @@ def build_rows(
                         if c < slots:
                             nbr_new[i, c] = j
                             f = 0.0
+                            g = 0.0
                             for s in range(cnt_old[i]):
                                 if nbr_old[i, s] == j:
                                     f = ft_old[i, s]
+                                    g = mr_old[i, s]
                                     break
                             ft_new[i, c] = f
+                            mr_new[i, c] = g
                         c += 1
         need = max(need, c)
         cnt_new[i] = min(c, slots)
@@ -129,7 +136,9 @@ def build_rows(
 
 
 @njit(**JIT)
-def build_wall_candidates(pos, rad, skin, p0, p1, old_p, old_w, old_ft, n_old, new_p, new_w, new_ft):
+def build_wall_candidates(
+    pos, rad, skin, p0, p1, old_p, old_w, old_ft, n_old, new_p, new_w, new_ft, old_mr, new_mr
+):
     """Particle-wall candidates sorted by (particle, wall), springs carried over by a merge with the old
     (equally sorted) list. Returns the number of candidates found (> capacity means overflow)."""
     cap = new_p.shape[0]
@@ -147,11 +156,14 @@ def build_wall_candidates(pos, rad, skin, p0, p1, old_p, old_w, old_ft, n_old, n
                     while k < n_old and (old_p[k] < i or (old_p[k] == i and old_w[k] < w)):
                         k += 1
                     f = 0.0
+                    g = 0.0
                     if k < n_old and old_p[k] == i and old_w[k] == w:
                         f = old_ft[k]
+                        g = old_mr[k]
                     new_p[c] = i
                     new_w[c] = w
                     new_ft[c] = f
+                    new_mr[c] = g
                 c += 1
     return c
 
@@ -174,8 +186,9 @@ def rebuild(b, h, s, w, skin):
     cell = 2.0 * _max_radius(rad) + skin
     xmin, ymin, cell, nx, ny, start, items = cell_grid(pos, cell, n)
     need = build_rows(
-        0, n, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
-    )
+        0, n, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft,
+        h.mr, s.mr,
+    )  # fmt: skip
     return _finish(b, h, s, w, skin, need)
 
 
@@ -184,6 +197,7 @@ def rebuild_par(b, h, s, w, skin, nchunk):
     """As `rebuild`, rows built in parallel chunks (each chunk writes only its own rows)."""
     pos, rad = b.pos, b.rad
     nbr, cnt, ft, nbr_s, cnt_s, ft_s = h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
+    mr, mr_s = h.mr, s.mr
     n = pos.shape[0]
     cell = 2.0 * _max_radius(rad) + skin
     xmin, ymin, cell, nx, ny, start, items = cell_grid(pos, cell, n)
@@ -192,8 +206,9 @@ def rebuild_par(b, h, s, w, skin, nchunk):
         i0 = (n * c) // nchunk
         i1 = (n * (c + 1)) // nchunk
         needs[c] = build_rows(
-            i0, i1, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, nbr, cnt, ft, nbr_s, cnt_s, ft_s
-        )
+            i0, i1, pos, rad, skin, xmin, ymin, cell, nx, ny, start, items, nbr, cnt, ft, nbr_s, cnt_s, ft_s,
+            mr, mr_s,
+        )  # fmt: skip
     need = 0
     for c in range(nchunk):
         need = max(need, needs[c])
@@ -208,23 +223,26 @@ def _finish(b, h, s, w, skin, need):
     if need > slots:
         return 4, need, 0
     nc = build_wall_candidates(
-        pos, b.rad, skin, w.p0, w.p1, h.wc_p, h.wc_w, h.wc_ft, h.wc_n[0], s.wc_p, s.wc_w, s.wc_ft
-    )
+        pos, b.rad, skin, w.p0, w.p1, h.wc_p, h.wc_w, h.wc_ft, h.wc_n[0], s.wc_p, s.wc_w, s.wc_ft, h.wc_mr,
+        s.wc_mr,
+    )  # fmt: skip
     if nc > h.wc_p.shape[0]:
         return 5, need, nc
-    nbr, cnt, ft, xb = h.nbr, h.cnt, h.ft, h.x_build
+    nbr, cnt, ft, mr, xb = h.nbr, h.cnt, h.ft, h.mr, h.x_build
     for i in range(pos.shape[0]):
         k = s.cnt[i]
         cnt[i] = k
         for q in range(k):
             nbr[i, q] = s.nbr[i, q]
             ft[i, q] = s.ft[i, q]
+            mr[i, q] = s.mr[i, q]
         xb[i, 0] = pos[i, 0]
         xb[i, 1] = pos[i, 1]
     for c in range(nc):
         h.wc_p[c] = s.wc_p[c]
         h.wc_w[c] = s.wc_w[c]
         h.wc_ft[c] = s.wc_ft[c]
+        h.wc_mr[c] = s.wc_mr[c]
     h.wc_n[0] = nc
     for k in range(h.wall_disp.shape[0]):
         h.wall_disp[k] = 0.0

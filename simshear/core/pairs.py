@@ -20,18 +20,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from simshear.core.contacts import pair_contact
+from simshear.core.contacts import pair_contact, rolling_contact
 from simshear.core.flags import JIT, JIT_INLINE
 from simshear.core.integrate import advance_one
 
 
 @njit(**JIT)
-def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d, e_el):
+def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d, e_r, e_el):
     """Rows i0..i1-1 of the lists h (`Lists`) over the particles b (`Bodies`) with the law `law`
     (`Law`) and the PARAMS prm; ghost (chunks, window, 3) the parallel step's ghost forces, c the chunk.
-    Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), J per m, and
-    e_el (elastic energy, record mode) are continued from the values given.
-    Returns (e_f, e_v, e_g, e_d, status, max squared displacement since the build m^2 (inf on a
+    Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), e_r (rolling),
+    J per m, and e_el (elastic energy, record mode) are continued from the values given.
+    Returns (e_f, e_v, e_g, e_d, e_r, status, max squared displacement since the build m^2 (inf on a
     non-finite position), m contacts recorded, e_el)."""
     record = rec.i.shape[0] > 0
     p = prm[0]
@@ -42,12 +42,13 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
     gy = p.gy
     gravity = gx != 0.0 or gy != 0.0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
+    roll = law.krf > 0.0  # rolling resistance: tested once, so the loop without it is the plain one
     # every array taken out of its bundle once, here: a bundle's field read inside the loops would cost
     # a reference count per read
     pos, vel, rot, omg, rad, mass = b.pos, b.vel, b.rot, b.omg, b.rad, b.mass
     invm, invI, force, moment, acc = b.invm, b.invI, b.force, b.moment, b.acc
-    nbr, cnt, ft, xb = h.nbr, h.cnt, h.ft, h.x_build
-    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap = rec
+    nbr, cnt, ft, mr, xb = h.nbr, h.cnt, h.ft, h.mr, h.x_build
+    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap, r_moment = rec
     dmax2 = 0.0
     status = 0
     # unsigned row and neighbour indices: numba then emits no negative-index wraparound on each array
@@ -76,6 +77,8 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             if d2 >= rs * rs:
                 if not record:
                     ft[i, s] = 0.0
+                    if roll:
+                        mr[i, s] = 0.0
                 continue
             adx = ady = awi = awj = sinv = 0.0
             if dashpot:
@@ -89,6 +92,11 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 dx, dy, d2, rs, ri, rj, vel[j, 0] - vxi, vel[j, 1] - vyi, wi, omg[j], ft[i, s], law,
                 dashpot, dt, adx, ady, awi, awj, sinv,
             )  # fmt: skip
+            mrs = dr = kr = 0.0
+            if roll:
+                reff = ri * rj / rs
+                kr = law.krf * reff * reff
+                mrs, dr = rolling_contact(mr[i, s], wi - omg[j], kr, law.mur * reff * law.kn * ov, dt)
             if record:
                 r_i[m] = i
                 r_j[m] = j
@@ -100,7 +108,10 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 r_ft[m] = ftc
                 r_sliding[m] = sl
                 r_overlap[m] = ov
+                r_moment[m] = mrs
                 e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
+                if roll:
+                    e_el += 0.5 * mrs * mrs / kr
                 m += 1
                 continue
             ft[i, s] = fts
@@ -120,6 +131,14 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             fx -= fxj
             fy -= fyj
             mz -= ai * ftc
+            if roll:  # the rolling moment pair: +M_r on i, -M_r on j
+                mr[i, s] = mrs
+                e_r += dr
+                mz += mrs
+                if j < u1:
+                    acc[j, 2] -= mrs
+                else:
+                    ghost[c, j - u1, 2] -= mrs
         if record:
             continue
         if i < ud1:  # an earlier chunk still adds to this row: updated after the ghost reduction
@@ -138,7 +157,7 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             dmax2 = d2i
         elif not (d2i < 1e300):
             dmax2 = np.inf
-    return e_f, e_v, e_g, e_d, status, dmax2, m, e_el
+    return e_f, e_v, e_g, e_d, e_r, status, dmax2, m, e_el
 
 
 @njit(**JIT_INLINE)

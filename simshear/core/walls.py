@@ -22,7 +22,7 @@ import math
 
 from numba import njit
 
-from simshear.core.contacts import dashpot_weight, linear_contact
+from simshear.core.contacts import dashpot_weight, linear_contact, rolling_contact
 from simshear.core.flags import JIT, JIT_INLINE
 
 
@@ -79,18 +79,22 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
     (W, 2) N, wmoment (W,) N m, wncont (W,) (not zeroed here: the parallel step gives each chunk of
     particles its own records; candidates are sorted by particle). Evaluation (`rec` a non-empty `Records`): nothing in
     the state is written; each contact goes to row m, m + 1, ... of `rec` (`Records`) and its elastic
-    energy is added to e_el. Returns (d_friction J, d_dashpot J, status, m, e_el)."""
+    energy is added to e_el. With rolling resistance (law.krf > 0) the disk gets the rolling moment
+    M_r of its spring in h.wc_mr (R_eff = r_i, the relative spin omega_i - omega_wall) and the wall
+    records -M_r. Returns (d_friction J, d_dashpot J, d_rolling J, status, m, e_el)."""
     record = rec.i.shape[0] > 0
     dfric = 0.0
     ddash = 0.0
+    droll = 0.0
     status = 0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
+    roll = law.krf > 0.0
     # arrays out of their bundles once (a field read inside the loop costs a reference count per read)
     pos, vel, omg, rad, acc = b.pos, b.vel, b.omg, b.rad, b.acc
     mass, invm, invI, force, moment = b.mass, b.invm, b.invI, b.force, b.moment
-    wc_p, wc_w, wc_ft = h.wc_p, h.wc_w, h.wc_ft
+    wc_p, wc_w, wc_ft, wc_mr = h.wc_p, h.wc_w, h.wc_ft, h.wc_mr
     p0, p1, wvel, womg, pivot = w.p0, w.p1, w.vel, w.omega, w.pivot
-    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap = rec
+    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap, r_moment = rec
     for c in range(c0, c1):
         i = wc_p[c]
         k = wc_w[c]
@@ -104,6 +108,8 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
         if d2 >= ri * ri or d2 == 0.0:
             if not record:
                 wc_ft[c] = 0.0
+                if roll:
+                    wc_mr[c] = 0.0
             continue
         d = math.sqrt(d2)
         nx = dx / d
@@ -126,6 +132,10 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
             ov, vn, vt, nx, ny, ai, mass[i], invm[i], invI[i], force[i, 0], force[i, 1], moment[i], wc_ft[c],
             law, dashpot, dt,
         )  # fmt: skip
+        mrs = dr = kr = 0.0
+        if roll:
+            kr = law.krf * ri * ri
+            mrs, dr = rolling_contact(wc_mr[c], omg[i] - wz, kr, law.mur * ri * law.kn * ov, dt)
         if record:
             r_i[m] = i
             r_j[m] = -(k + 1)
@@ -137,7 +147,10 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
             r_ft[m] = ft
             r_sliding[m] = sl
             r_overlap[m] = ov
+            r_moment[m] = mrs
             e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
+            if roll:
+                e_el += 0.5 * mrs * mrs / kr
             m += 1
             continue
         wc_ft[c] = fts
@@ -152,7 +165,12 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
         wforce[k, 1] += fy
         wmoment[k] += rx * fy - ry * fx
         wncont[k] += 1
-    return dfric, ddash, status, m, e_el
+        if roll:  # +M_r on the disk, -M_r (a couple) recorded by the wall
+            wc_mr[c] = mrs
+            droll += dr
+            acc[i, 2] += mrs
+            wmoment[k] -= mrs
+    return dfric, ddash, droll, status, m, e_el
 
 
 @njit(**JIT)

@@ -33,9 +33,12 @@ def build_engine(
     friction: float,
     gravity=(0.0, 0.0),
     bbox=None,
+    rolling: bool = True,
 ) -> Engine:
     """The engine of a scene from its config sections; `friction` is the interparticle value of the
-    stage (it changes between stages), stiffnesses are combined as `material.stiffness_convention` says."""
+    stage (it changes between stages), stiffnesses are combined as `material.stiffness_convention` says.
+    Rolling resistance (`material.rolling`) is on from the start if the section is given and `rolling`
+    is True; scenes that switch it on for a later stage pass False and call `start_rolling` then."""
     k = material.contact_stiffness()
     return Engine(
         particles,
@@ -55,11 +58,33 @@ def build_engine(
         threads=numerics.threads,
         overlap_limit=numerics.max_overlap_ratio,
         bbox=bbox,
+        **(material.rolling_parameters() if rolling else {}),
     )
 
 
+def start_rolling(eng: Engine, material: Material, numerics: Numerics) -> None:
+    """Switch on the rolling resistance of `material.rolling` (nothing without the section) and choose
+    the timestep again from `numerics` against the lower stability limit. The specimen scenes call it at
+    the start of their test stage (shear, compression): the preparation and consolidation run without
+    rolling resistance, so that a specimen is the same with and without it and the preparation's
+    friction bracketing is what it was."""
+    if material.rolling is None:
+        return
+    eng.set_rolling(**material.rolling_parameters())
+    eng.set_timestep(numerics.timestep, numerics.timestep_factor)
+
+
 #: the energy terms whose magnitudes make up the turnover of a stage's budget [J/m]
-_TURNOVER = ("boundary_work", "gravity_work", "kinetic", "elastic", "friction", "damping", "dashpot")
+_TURNOVER = (
+    "boundary_work",
+    "gravity_work",
+    "kinetic",
+    "elastic",
+    "friction",
+    "damping",
+    "dashpot",
+    "rolling",
+)
 
 
 def check_energy_growth(step: int, row: dict[str, Any], elastic0: float) -> None:
@@ -71,7 +96,7 @@ def check_energy_growth(step: int, row: dict[str, Any], elastic0: float) -> None
     energy, dissipation, all in magnitude, plus `elastic0` [J/m], the elastic energy at the start of the
     stage) means the integration is injecting energy: a timestep too large for the stiffness, usually.
     `row` holds the `energy_*` entries of `Engine.energy` [J/m]; NumericalError at `step`."""
-    turnover = elastic0 + sum(abs(float(row[f"energy_{k}"])) for k in _TURNOVER)
+    turnover = elastic0 + sum(abs(float(row.get(f"energy_{k}", 0.0))) for k in _TURNOVER)  # rolling: if on
     if turnover > 0 and abs(row["energy_error"]) > 0.1 * turnover:
         raise NumericalError(
             ENERGY_GROWTH,

@@ -55,7 +55,7 @@ from simshear.config import BiaxialConfig
 from simshear.driver import AnyOf, At, Driver, Operation, Periodic
 from simshear.engine import Engine
 from simshear.errors import ConfigError
-from simshear.scenes import check_energy_growth, overlap_warning
+from simshear.scenes import check_energy_growth, overlap_warning, start_rolling
 from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
 from simshear.scenes.simple_shear import (
     BOTTOM,
@@ -304,6 +304,7 @@ class BiaxialTest:
         st.axial_strain = st.lateral_strain = 0.0
         st.compression_start_step = eng.step
         eng.mu_pp = cfg.compression.friction
+        start_rolling(eng, cfg.material, cfg.numerics)  # material.rolling, if given, acts in the compression
         eng.reset_energy()  # the budget is reported over the compression
         st.elastic0 = eng.reference_energy["elastic"]
         w.servo_gain[TOP] = 0.0

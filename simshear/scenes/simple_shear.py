@@ -63,7 +63,7 @@ from simshear.driver import AnyOf, At, Driver, Operation, Periodic, ProgressFn
 from simshear.engine import Engine
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import CONTACT_FIELDS
-from simshear.scenes import build_engine, check_energy_growth, overlap_warning
+from simshear.scenes import build_engine, check_energy_growth, overlap_warning, start_rolling
 from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
 from simshear.specimen import mix_radii, place_disks
 from simshear.state import Particles, Walls
@@ -353,7 +353,9 @@ class ShearTest:
     # -- engine construction ---------------------------------------------------------------------
     def _engine(self, particles: Particles, walls: Walls, friction: float) -> Engine:
         cfg = self.cfg
-        return build_engine(particles, walls, cfg.material, cfg.numerics, friction, bbox=self._bbox())
+        return build_engine(
+            particles, walls, cfg.material, cfg.numerics, friction, bbox=self._bbox(), rolling=False
+        )
 
     def _bbox(self) -> tuple[float, float, float, float]:
         w = self.cfg.specimen.width
@@ -563,6 +565,7 @@ class ShearTest:
         st.gamma = 0.0
         st.shear_start_step = eng.step
         eng.mu_pp = sh.friction
+        start_rolling(eng, cfg.material, cfg.numerics)  # material.rolling, if given, acts in the shear
         eng.reset_energy()  # the budget is reported over the shear stage
         st.elastic0 = eng.reference_energy["elastic"]
         w = eng.walls
