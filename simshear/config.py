@@ -85,7 +85,8 @@ class Rolling(Strict):
     @model_validator(mode="before")
     @classmethod
     def _limit_given(cls, data: Any) -> Any:
-        if isinstance(data, dict) and "friction" not in data:
+        # (an unknown key is left to the usual message, which lists the allowed keys)
+        if isinstance(data, dict) and "friction" not in data and set(data) <= set(cls.model_fields):
             given = ", ".join(f"{k}={v!r}" for k, v in data.items()) or "nothing"
             raise ValueError(
                 f"friction is missing (given: {given}): a rolling stiffness needs its limit; allowed: "

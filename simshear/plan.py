@@ -82,6 +82,22 @@ def critical_timestep(
     )
 
 
+def _rolling_notes(cfg, radius, stiff: dict[str, float]) -> list[str]:
+    """What `material.rolling` means for this scene's disks (nothing without it)."""
+    r = cfg.material.rolling
+    if r is None:
+        return []
+    k = r.engine_parameters()
+    rad = np.asarray(radius, dtype=np.float64)
+    reff = 0.5 * float(np.median(rad))  # two disks of the median radius: R_eff = r / 2
+    kr = k["beta_r"] * stiff["ks_pp"] * reff**2
+    where = "in the shear/compression stage" if cfg.scene != "particles" else "throughout"
+    return [
+        f"rolling resistance {where}: mu_r = {k['mur_pp']:g} (walls {k['mur_pw']:g}), k_r = {k['beta_r']:g} ks "
+        f"R_eff^2 = {kr:.4g} N m/rad for two disks of the median radius; the critical timestep includes it"
+    ]
+
+
 def available_memory() -> float:
     """Memory this process may use [bytes]: MemAvailable of /proc/meminfo (inf where unknown)."""
     try:
@@ -147,7 +163,7 @@ def plan(cfg) -> Plan:
         critical_timestep=crit,
         timestep=dt,
         stages=[{**st, "steps": math.ceil(st["time_s"] / dt)} for st in sp.stages],
-        notes=list(sp.notes),
+        notes=list(sp.notes) + _rolling_notes(cfg, sp.radius, stiff),
         records=sp.records,
         frames=sp.frames,
     )

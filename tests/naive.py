@@ -50,12 +50,20 @@ def _law(ov, vn, vt, vnd, vtd, ft_old, kn, ks, mu, cn, ct, dt):
     return fn, ftr - ct * vtd
 
 
-def forces(p, spring, params, walls=None, wall_spring=None):
+def _rolling(m_old, wrel, kr, mlim, dt):
+    """The rolling spring (Iwashita-Oda type, see simshear.core.contacts): moment on i."""
+    m = m_old - kr * wrel * dt
+    return math.copysign(mlim, m) if abs(m) > mlim else m
+
+
+def forces(p, spring, params, walls=None, wall_spring=None, rolling=None):
     """Forces (N, 2) and moments (N,) at the current state, as one step of the engine computes them
     (contacts + gravity, before local damping), without dashpots' velocity estimate when beta = 0.
 
     p: Particles; spring: {(i, j): ft} for particle pairs; params: dict with kn_pp, ks_pp, mu_pp,
-    kn_pw, ks_pw, mu_pw, dt, gravity; walls: Walls; wall_spring: {(i, k): ft}.
+    kn_pw, ks_pw, mu_pw, dt, gravity; walls: Walls; wall_spring: {(i, k): ft}. Rolling resistance:
+    rolling = dict(beta_r, mur_pp, mur_pw, pp={(i, j): M}, pw={(i, k): M}) (M on i; k_r = beta_r ks
+    R_eff^2, R_eff = r_i r_j / (r_i + r_j) or r_i on a wall, limit mur R_eff kn overlap).
     """
     n = p.n
     f = np.zeros((n, 2))
@@ -81,6 +89,18 @@ def forces(p, spring, params, walls=None, wall_spring=None):
         cp = p.pos[i] + ai * nrm
         m[j] += cross2(cp - p.pos[j], F)
         m[i] += cross2(cp - p.pos[i], -F)
+        if rolling is not None:
+            reff = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
+            kr = rolling["beta_r"] * ks * reff**2
+            mr = _rolling(
+                rolling["pp"].get((i, j), 0.0),
+                p.omega[i] - p.omega[j],
+                kr,
+                rolling["mur_pp"] * reff * kn * ov,
+                dt,
+            )
+            m[i] += mr
+            m[j] -= mr
     if walls is not None:
         kn, ks, mu = params["kn_pw"], params["ks_pw"], params["mu_pw"]
         for i, k in sorted(wall_pairs_within(p.pos, p.radius, walls.p0, walls.p1)):
@@ -101,6 +121,13 @@ def forces(p, spring, params, walls=None, wall_spring=None):
             F = fn * nrm + ft * t
             f[i] -= F
             m[i] += cross2(cp - p.pos[i], -F)
+            if rolling is not None:
+                r_i = p.radius[i]
+                kr = rolling["beta_r"] * ks * r_i**2
+                wrel = p.omega[i] - walls.omega[k]
+                m[i] += _rolling(
+                    rolling["pw"].get((i, k), 0.0), wrel, kr, rolling["mur_pw"] * r_i * kn * ov, dt
+                )
     f += p.mass[:, None] * np.asarray(params.get("gravity", (0.0, 0.0)))[None, :]
     return f, m
 
@@ -133,4 +160,14 @@ def history_dicts(engine):
         for s in range(h.cnt[i]):
             pp[(i, int(h.nbr[i, s]))] = float(h.ft[i, s])
     pw = {(int(h.wc_p[c]), int(h.wc_w[c])): float(h.wc_ft[c]) for c in range(int(h.wc_n[0]))}
+    return pp, pw
+
+
+def rolling_dicts(engine):
+    """The engine's rolling springs as {(i, j): M} and {(i, k): M} (internal order)."""
+    h = engine.history
+    pp = {
+        (i, int(h.nbr[i, s])): float(h.mr[i, s]) for i in range(engine.particles.n) for s in range(h.cnt[i])
+    }
+    pw = {(int(h.wc_p[c]), int(h.wc_w[c])): float(h.wc_mr[c]) for c in range(int(h.wc_n[0]))}
     return pp, pw
