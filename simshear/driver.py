@@ -240,9 +240,12 @@ class Driver:
         self._trigger_state: dict[str, Any] | None = None  # of the stage a resume continues
 
     # -- what programs call -----------------------------------------------------------------------
-    def warmup(self, threads: int) -> None:
-        """Compile (or load) the kernels before the first engine, so that it is not counted as running."""
+    def warmup(self, threads: int, rolling: bool = False) -> None:
+        """Compile (or load) the kernels before the first engine, so that it is not counted as running
+        (with `rolling`, also the variant with rolling resistance)."""
         self.timing["compile_s"] += warmup(threads)
+        if rolling:
+            self.timing["compile_s"] += warmup(threads, rolling=True)
 
     def advance(self, eng: Engine, steps: int) -> None:
         """Run `steps` steps. Outside a stage (the preparation) in pieces of at most
@@ -391,7 +394,8 @@ class Driver:
 
     def continue_run(self) -> Program:
         """Run on from the checkpoint `resume` read, to the end."""
-        self.warmup(self.eng.threads)
+        rolling = getattr(getattr(self.cfg, "material", None), "rolling", None) is not None
+        self.warmup(self.eng.threads, rolling or self.eng.rolling)
         return self._guarded(lambda: self._run_stages(self.eng, resumed=True))
 
     @classmethod

@@ -324,6 +324,7 @@ class Engine:
             self._energy,
             self._ctr,
             rec,
+            True if self.rolling else None,  # a compiled variant per type: without rolling, the plain sweeps
         )
 
     def _serial(self, nsteps: int, rec):
@@ -452,7 +453,7 @@ class Engine:
 
     def warmup(self) -> float:
         """Compile (or load from cache) the kernels this engine uses; returns seconds (also `compile_s`)."""
-        self.compile_s = warmup(self.threads)
+        self.compile_s = warmup(self.threads, self.rolling)
         return self.compile_s
 
     def run(self, nsteps: int) -> Engine:
@@ -646,22 +647,25 @@ def _grab_history(d: dict) -> ContactHistory:
     return ContactHistory(**out)
 
 
-_WARM: set[int] = set()
+_WARM: set[tuple[int, bool]] = set()
 
 
-def warmup(threads: int = 1) -> float:
+def warmup(threads: int = 1, rolling: bool = False) -> float:
     """Compile (or load from numba's cache) every kernel of the step loop on a tiny system, once per
-    process and thread setting; returns the seconds it took (0 when already done). Call it before
-    building the real engine so that compile time is not counted as run time."""
-    if threads in _WARM:
+    process, thread setting and rolling resistance (on or off: a compiled variant each); returns the
+    seconds it took (0 when already done). Call it before building the real engine so that compile time
+    is not counted as run time."""
+    key = (int(threads), bool(rolling))
+    if key in _WARM:
         return 0.0
     t0 = time.perf_counter()
     pos = np.array([[0.0, 0.0], [0.0019, 0.0], [0.0, 0.0019]])
     tiny = Particles.from_disks(pos, np.full(3, 1e-3), 2700.0)
     walls = Walls.from_segments([[-0.01, -0.001]], [[0.01, -0.001]])
-    e = Engine(tiny, walls, kn_pp=1e6, ks_pp=5e5, mu_pp=0.5, threads=threads, reorder=False)
+    roll = {"beta_r": 2.0, "mur_pp": 0.1} if rolling else {}
+    e = Engine(tiny, walls, kn_pp=1e6, ks_pp=5e5, mu_pp=0.5, threads=threads, reorder=False, **roll)
     e.run(2)
     e.contacts()
     e.energy()
-    _WARM.add(threads)
+    _WARM.add(key)
     return time.perf_counter() - t0

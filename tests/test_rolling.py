@@ -435,7 +435,12 @@ def test_config_without_rolling_is_unchanged_and_with_it_round_trips():
 
 
 BAD_ROLLING = [
-    ("negative rolling friction", {"friction": -0.05}, "material.rolling.friction = -0.05", "greater than or equal to 0"),
+    (
+        "negative rolling friction",
+        {"friction": -0.05},
+        "material.rolling.friction = -0.05",
+        "greater than or equal to 0",
+    ),
     ("stiffness without a limit", {"stiffness_factor": 2.0}, "material.rolling: friction is missing", ">= 0"),
     ("empty section", {}, "material.rolling: friction is missing", "stiffness_factor"),
     (

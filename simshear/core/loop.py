@@ -119,12 +119,13 @@ def _wall_chunks(wc_p, nwc, bounds, cb):
 
 @njit(**JIT)
 def _chunk_step(
-    c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
+    c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec, roll
 ):
     """Chunk c of a step: the wall contacts of its particles into its wall records wrec_*[c], then its
     rows of the pair sweep; its energy terms, largest squared displacement and status into tally[c],
     flags[c]. With a non-empty `rec` (the contact evaluation) nothing in the state changes: the wall
-    contacts go to rec rows 0..mw-1, the pair contacts to mw..m-1. Returns (mw, m, elastic energy J)."""
+    contacts go to rec rows 0..mw-1, the pair contacts to mw..m-1; roll: None or True (rolling
+    resistance, see `pairs.pair_sweep`). Returns (mw, m, elastic energy J)."""
     p = prm[0]
     e_f = 0.0
     e_v = 0.0
@@ -147,7 +148,7 @@ def _chunk_step(
         zero_wall_records(wf, wm, wn)
         law = Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw, p.mur_pw, p.krf_pw)
         df, dd, dr, st, mw, e_el = wall_sweep(
-            cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0
+            cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0, roll
         )
         e_f += df
         e_v += dd
@@ -157,7 +158,7 @@ def _chunk_step(
     i0, i1 = bounds[c], bounds[c + 1]
     law = Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp, p.mur_pp, p.krf_pp)
     e_f, e_v, e_g, e_d, e_r, st2, d2, m, e_el = pair_sweep(
-        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_r, e_el
+        i0, i1, dfirst[c], b, h, law, prm, ghost, c, rec, mw, e_f, e_v, e_g, e_d, e_r, e_el, roll
     )
     tally[c, _T_FRICTION] = e_f
     tally[c, _T_DASHPOT] = e_v
@@ -234,9 +235,10 @@ def _close_step(bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_
 
 
 @njit(**JIT)
-def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
+def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec, roll):
     """Serial step loop, the one-chunk case (b `Bodies`, h lists, s scratch lists, w `WallSet`, PARAMS,
-    ENERGY, COUNTERS, rec `Records`). Three uses, one compiled kernel (compile only what a run uses):
+    ENERGY, COUNTERS, rec `Records`, roll None or True: rolling resistance, a compiled variant of its
+    own). Three uses, one compiled kernel (compile only what a run uses):
 
     - nsteps > 0, rec empty: `nsteps` steps;
     - nsteps = 0, rec empty: only the pending list rebuild, if one is flagged;
@@ -271,7 +273,23 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
         if nsteps == 0 and not record:
             break
         mw, m, e_el = _chunk_step(
-            zero, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
+            zero,
+            bounds,
+            dfirst,
+            cb,
+            b,
+            h,
+            w,
+            prm,
+            ghost,
+            wrec_f,
+            wrec_m,
+            wrec_n,
+            tally,
+            flags,
+            energy,
+            rec,
+            roll,
         )
         if record:
             break
@@ -286,7 +304,7 @@ def run_serial(nsteps, b, h, s, w, prm, energy, ctr, rec):
 
 
 @njit(**JIT_PAR)
-def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
+def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, roll, nchunk):
     """Parallel step loop over `nchunk` contiguous particle chunks (arguments as `run_serial`); the same
     results as `run_serial` up to the order of force summation. Returns the number of steps done."""
     n = b.pos.shape[0]
@@ -325,7 +343,23 @@ def run_parallel(nsteps, b, h, s, w, prm, energy, ctr, rec, nchunk):
             _wall_chunks(h.wc_p, h.wc_n[0], bounds, cb)
         for c in prange(nchunk):
             _chunk_step(
-                c, bounds, dfirst, cb, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
+                c,
+                bounds,
+                dfirst,
+                cb,
+                b,
+                h,
+                w,
+                prm,
+                ghost,
+                wrec_f,
+                wrec_m,
+                wrec_n,
+                tally,
+                flags,
+                energy,
+                rec,
+                roll,
             )
         status = _close_step(
             bounds, dfirst, gwin, b, h, w, prm, ghost, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr

@@ -26,11 +26,14 @@ from simshear.core.integrate import advance_one
 
 
 @njit(**JIT)
-def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d, e_r, e_el):
+def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d, e_r, e_el, roll):
     """Rows i0..i1-1 of the lists h (`Lists`) over the particles b (`Bodies`) with the law `law`
     (`Law`) and the PARAMS prm; ghost (chunks, window, 3) the parallel step's ghost forces, c the chunk.
     Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), e_r (rolling),
-    J per m, and e_el (elastic energy, record mode) are continued from the values given.
+    J per m, and e_el (elastic energy, record mode) are continued from the values given. roll: None (no
+    rolling resistance) or True (the rolling springs h.mr with law.mur, law.krf): numba compiles a
+    variant per type and removes the `roll is not None` branches from the first, whose loop is then the
+    plain one (a runtime flag cost the sweep 6-8%).
     Returns (e_f, e_v, e_g, e_d, e_r, status, max squared displacement since the build m^2 (inf on a
     non-finite position), m contacts recorded, e_el)."""
     record = rec.i.shape[0] > 0
@@ -42,7 +45,6 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
     gy = p.gy
     gravity = gx != 0.0 or gy != 0.0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
-    roll = law.krf > 0.0  # rolling resistance: tested once, so the loop without it is the plain one
     # every array taken out of its bundle once, here: a bundle's field read inside the loops would cost
     # a reference count per read
     pos, vel, rot, omg, rad, mass = b.pos, b.vel, b.rot, b.omg, b.rad, b.mass
@@ -77,7 +79,7 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             if d2 >= rs * rs:
                 if not record:
                     ft[i, s] = 0.0
-                    if roll:
+                    if roll is not None:
                         mr[i, s] = 0.0
                 continue
             adx = ady = awi = awj = sinv = 0.0
@@ -92,8 +94,9 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 dx, dy, d2, rs, ri, rj, vel[j, 0] - vxi, vel[j, 1] - vyi, wi, omg[j], ft[i, s], law,
                 dashpot, dt, adx, ady, awi, awj, sinv,
             )  # fmt: skip
-            mrs = dr = kr = 0.0
-            if roll:
+            mrs = dr = 0.0
+            kr = 1.0
+            if roll is not None:
                 reff = ri * rj / rs
                 kr = law.krf * reff * reff
                 mrs, dr = rolling_contact(mr[i, s], wi - omg[j], kr, law.mur * reff * law.kn * ov, dt)
@@ -110,7 +113,7 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
                 r_overlap[m] = ov
                 r_moment[m] = mrs
                 e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
-                if roll:
+                if roll is not None:
                     e_el += 0.5 * mrs * mrs / kr
                 m += 1
                 continue
@@ -131,7 +134,7 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, ghost, c, rec, m, e_f, e_v, e_g, e_d,
             fx -= fxj
             fy -= fyj
             mz -= ai * ftc
-            if roll:  # the rolling moment pair: +M_r on i, -M_r on j
+            if roll is not None:  # the rolling moment pair: +M_r on i, -M_r on j
                 mr[i, s] = mrs
                 e_r += dr
                 mz += mrs

@@ -71,7 +71,7 @@ def zero_wall_records(wforce, wmoment, wncont):
 
 
 @njit(**JIT)
-def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m, e_el):
+def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m, e_el, roll):
     """THE particle-wall sweep: candidates c0..c1-1 of the list h (`Lists`) against the walls w
     (`WallSet`), particles b (`Bodies`), contact law `law`.
 
@@ -79,7 +79,7 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
     (W, 2) N, wmoment (W,) N m, wncont (W,) (not zeroed here: the parallel step gives each chunk of
     particles its own records; candidates are sorted by particle). Evaluation (`rec` a non-empty `Records`): nothing in
     the state is written; each contact goes to row m, m + 1, ... of `rec` (`Records`) and its elastic
-    energy is added to e_el. With rolling resistance (law.krf > 0) the disk gets the rolling moment
+    energy is added to e_el. With rolling resistance (roll not None, as in `pairs.pair_sweep`) the disk gets the rolling moment
     M_r of its spring in h.wc_mr (R_eff = r_i, the relative spin omega_i - omega_wall) and the wall
     records -M_r. Returns (d_friction J, d_dashpot J, d_rolling J, status, m, e_el)."""
     record = rec.i.shape[0] > 0
@@ -88,7 +88,6 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
     droll = 0.0
     status = 0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
-    roll = law.krf > 0.0
     # arrays out of their bundles once (a field read inside the loop costs a reference count per read)
     pos, vel, omg, rad, acc = b.pos, b.vel, b.omg, b.rad, b.acc
     mass, invm, invI, force, moment = b.mass, b.invm, b.invI, b.force, b.moment
@@ -108,7 +107,7 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
         if d2 >= ri * ri or d2 == 0.0:
             if not record:
                 wc_ft[c] = 0.0
-                if roll:
+                if roll is not None:
                     wc_mr[c] = 0.0
             continue
         d = math.sqrt(d2)
@@ -132,8 +131,9 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
             ov, vn, vt, nx, ny, ai, mass[i], invm[i], invI[i], force[i, 0], force[i, 1], moment[i], wc_ft[c],
             law, dashpot, dt,
         )  # fmt: skip
-        mrs = dr = kr = 0.0
-        if roll:
+        mrs = dr = 0.0
+        kr = 1.0
+        if roll is not None:
             kr = law.krf * ri * ri
             mrs, dr = rolling_contact(wc_mr[c], omg[i] - wz, kr, law.mur * ri * law.kn * ov, dt)
         if record:
@@ -149,7 +149,7 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
             r_overlap[m] = ov
             r_moment[m] = mrs
             e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
-            if roll:
+            if roll is not None:
                 e_el += 0.5 * mrs * mrs / kr
             m += 1
             continue
@@ -165,7 +165,7 @@ def wall_sweep(c0, c1, b, h, w, law, dt, ovfrac, wforce, wmoment, wncont, rec, m
         wforce[k, 1] += fy
         wmoment[k] += rx * fy - ry * fx
         wncont[k] += 1
-        if roll:  # +M_r on the disk, -M_r (a couple) recorded by the wall
+        if roll is not None:  # +M_r on the disk, -M_r (a couple) recorded by the wall
             wc_mr[c] = mrs
             droll += dr
             acc[i, 2] += mrs

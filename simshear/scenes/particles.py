@@ -140,7 +140,7 @@ class ParticlesRun:
 
     def prepare(self, driver: Driver) -> Engine:
         self.driver = driver
-        driver.warmup(self.cfg.numerics.threads)
+        driver.warmup(self.cfg.numerics.threads, self.cfg.material.rolling is not None)
         eng = build(self.cfg)
         self.st.sides0 = wall_sides(eng)  # a particle whose centre changes side of a wall passed through it
         return eng

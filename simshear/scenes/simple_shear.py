@@ -377,7 +377,7 @@ class ShearTest:
         (40 increments, each followed by relaxation)."""
         particles, walls = self._fresh_specimen(h)
         # compile (or load from cache) before the first engine, so that compiling is not counted as running
-        self.driver.warmup(self.cfg.numerics.threads)
+        self.driver.warmup(self.cfg.numerics.threads, self.cfg.material.rolling is not None)
         eng = self._engine(particles, walls, friction=friction)
         full = eng.particles.radius.copy()  # internal (reordered) particle order
         eng.set_radii(full * INITIAL_SCALE)  # placed small (masses and timestep are of the full disks)
