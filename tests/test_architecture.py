@@ -4,8 +4,8 @@ applied in one pair sweep and one wall sweep, and functions stay short enough to
 - `simshear.core` and `simshear.scenes` import nothing from `simshear.analysis` (the analysis reads run
   files; what a scene measures while it runs lives in `simshear.measure`);
 - the pair law (`contacts.pair_contact`) is called only by `pairs.pair_sweep`, the wall law
-  (`walls.wall_law`) only by `walls.wall_sweep`: the serial step, the parallel step and the contact
-  evaluation all go through these two;
+  (`walls.wall_law`) only by `walls.wall_sweep`, the rolling spring (`contacts.rolling_contact`) only
+  by these two: the serial step, the parallel step and the contact evaluation all go through them;
 - no function in `simshear/` is longer than 120 lines, except the numba kernels (`@njit`), whose hot
   loops are kept whole on purpose; `core/loop.py` stays under 600 lines;
 - no index constants of the kernels' arrays outside `simshear.core` (names like P_DT, I_STEP, E_FRICTION).
@@ -66,6 +66,7 @@ def test_one_pair_sweep_and_one_wall_sweep_apply_the_contact_law():
     assert _callers("pair_contact") == {"core/pairs.py:pair_sweep"}
     assert _callers("wall_law") == {"core/walls.py:wall_sweep"}
     assert _callers("linear_contact") == {"core/contacts.py:pair_contact", "core/walls.py:wall_law"}
+    assert _callers("rolling_contact") == {"core/pairs.py:pair_sweep", "core/walls.py:wall_sweep"}
     sweeps = _callers("pair_sweep") | _callers("wall_sweep")
     assert sweeps == {"core/loop.py:_chunk_step"}, sweeps  # serial, parallel and evaluation all go here
 
