@@ -240,9 +240,13 @@ class Driver:
         self._trigger_state: dict[str, Any] | None = None  # of the stage a resume continues
 
     # -- what programs call -----------------------------------------------------------------------
-    def warmup(self, threads: int) -> None:
-        """Compile (or load) the kernels before the first engine, so that it is not counted as running."""
-        self.timing["compile_s"] += warmup(threads)
+    def warmup(self, threads: int, rolling: bool = False, periodic: bool = False) -> None:
+        """Compile (or load) the kernels before the first engine, so that it is not counted as running
+        (with `rolling`, also the variant with rolling resistance; `periodic`: the periodic cell's
+        variant instead of the walls')."""
+        self.timing["compile_s"] += warmup(threads, periodic=periodic)
+        if rolling:
+            self.timing["compile_s"] += warmup(threads, rolling=True, periodic=periodic)
 
     def advance(self, eng: Engine, steps: int) -> None:
         """Run `steps` steps. Outside a stage (the preparation) in pieces of at most
@@ -395,7 +399,8 @@ class Driver:
 
     def continue_run(self) -> Program:
         """Run on from the checkpoint `resume` read, to the end."""
-        self.warmup(self.eng.threads)
+        rolling = getattr(getattr(self.cfg, "material", None), "rolling", None) is not None
+        self.warmup(self.eng.threads, rolling or self.eng.rolling)
         return self._guarded(lambda: self._run_stages(self.eng, resumed=True))
 
     @classmethod

@@ -66,18 +66,36 @@ def choose_timestep(numerics: Numerics, critical: float) -> float:
     return numerics.timestep_factor * critical
 
 
-def critical_timestep(radius, density: float, stiffness: dict[str, float], fixed=None) -> float:
+def critical_timestep(
+    radius, density: float, stiffness: dict[str, float], fixed=None, beta_r: float = 0.0
+) -> float:
     """The engine's stability limit for disks of these radii (N,) [m] and density [kg/m^3] with these
-    contact stiffnesses [N/m] (`Material.contact_stiffness`), fixed (N,) bool excluded: the number the
-    engine will compute (`Engine.stability_limit`) [s]."""
+    contact stiffnesses [N/m] (`Material.contact_stiffness`) and rolling stiffness factor beta_r [-],
+    fixed (N,) bool excluded: the number the engine will compute (`Engine.stability_limit`) [s]."""
     from simshear.engine import Engine
     from simshear.state import Particles
 
     r = np.asarray(radius, dtype=np.float64)
     disks = Particles.from_disks(np.zeros((r.size, 2)), r, density, fixed=fixed)
     return Engine.stability_limit(
-        disks, stiffness["kn_pp"], stiffness["ks_pp"], stiffness["kn_pw"], stiffness["ks_pw"]
+        disks, stiffness["kn_pp"], stiffness["ks_pp"], stiffness["kn_pw"], stiffness["ks_pw"], beta_r=beta_r
     )
+
+
+def _rolling_notes(cfg, radius, stiff: dict[str, float]) -> list[str]:
+    """What `material.rolling` means for this scene's disks (nothing without it)."""
+    r = cfg.material.rolling
+    if r is None:
+        return []
+    k = r.engine_parameters()
+    rad = np.asarray(radius, dtype=np.float64)
+    reff = 0.5 * float(np.median(rad))  # two disks of the median radius: R_eff = r / 2
+    kr = k["beta_r"] * stiff["ks_pp"] * reff**2
+    where = "in the shear/compression stage" if cfg.scene != "particles" else "throughout"
+    return [
+        f"rolling resistance {where}: mu_r = {k['mur_pp']:g} (walls {k['mur_pw']:g}), k_r = {k['beta_r']:g} ks "
+        f"R_eff^2 = {kr:.4g} N m/rad for two disks of the median radius; the critical timestep includes it"
+    ]
 
 
 def available_memory() -> float:
@@ -134,7 +152,8 @@ def plan(cfg) -> Plan:
 
     sp = for_config(cfg).plan(cfg)
     stiff = cfg.material.contact_stiffness()
-    crit = critical_timestep(sp.radius, cfg.material.density, stiff, sp.fixed)
+    beta_r = cfg.material.rolling_parameters().get("beta_r", 0.0)
+    crit = critical_timestep(sp.radius, cfg.material.density, stiff, sp.fixed, beta_r)
     dt = choose_timestep(cfg.numerics, crit)
     p = Plan(
         scene=cfg.scene,
@@ -144,7 +163,7 @@ def plan(cfg) -> Plan:
         critical_timestep=crit,
         timestep=dt,
         stages=[{**st, "steps": math.ceil(st["time_s"] / dt)} for st in sp.stages],
-        notes=list(sp.notes),
+        notes=list(sp.notes) + _rolling_notes(cfg, sp.radius, stiff),
         records=sp.records,
         frames=sp.frames,
     )

@@ -46,8 +46,8 @@ from simshear.core.periodic import cell_drift, deform_cell, wrap_cell
 from simshear.core.walls import move_walls, wall_sweep, zero_wall_records
 
 # columns of a chunk's tally (internal to this module)
-_T_FRICTION, _T_DASHPOT, _T_GRAVITY, _T_DAMPING, _T_DISP2 = 0, 1, 2, 3, 4
-_NTALLY = 5
+_T_FRICTION, _T_DASHPOT, _T_GRAVITY, _T_DAMPING, _T_DISP2, _T_ROLLING = 0, 1, 2, 3, 4, 5
+_NTALLY = 6
 
 
 @njit(**JIT)
@@ -131,23 +131,45 @@ def _wall_chunks(wc_p, nwc, bounds, cb):
 
 @njit(**JIT)
 def _chunk_step(
-    c, bounds, dfirst, cb, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy, rec
+    c,
+    bounds,
+    dfirst,
+    cb,
+    b,
+    h,
+    w,
+    box,
+    prm,
+    ghost,
+    vir,
+    wrec_f,
+    wrec_m,
+    wrec_n,
+    tally,
+    flags,
+    energy,
+    rec,
+    roll,
+    per,
 ):
     """Chunk c of a step: the wall contacts of its particles into its wall records wrec_*[c], then its
     rows of the pair sweep; its energy terms, largest squared displacement and status into tally[c],
     flags[c]. With a non-empty `rec` (the contact evaluation) nothing in the state changes: the wall
-    contacts go to rec rows 0..mw-1, the pair contacts to mw..m-1. Returns (mw, m, elastic energy J)."""
+    contacts go to rec rows 0..mw-1, the pair contacts to mw..m-1; roll: None or True (rolling
+    resistance, see `pairs.pair_sweep`). Returns (mw, m, elastic energy J)."""
     p = prm[0]
     e_f = 0.0
     e_v = 0.0
     e_g = 0.0
     e_d = 0.0
+    e_r = 0.0
     if c == 0:  # chunk 0 continues the budget: the serial loop adds in the order of a plain loop
         en = energy[0]
         e_f = en.friction
         e_v = en.dashpot
         e_g = en.gravity_work
         e_d = en.damping
+        e_r = en.rolling
     st = 0
     zero = np.int64(0)  # not the literal 0: every caller then shares one compiled sweep
     if w.p0.shape[0] > 0:
@@ -155,23 +177,46 @@ def _chunk_step(
         wm = wrec_m[c]
         wn = wrec_n[c]
         zero_wall_records(wf, wm, wn)
-        law = Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw)
-        df, dd, st, mw, e_el = wall_sweep(
-            cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0
+        law = Law(p.kn_pw, p.ks_pw, p.mu_pw, p.cbn_pw, p.cbt_pw, p.mur_pw, p.krf_pw)
+        df, dd, dr, st, mw, e_el = wall_sweep(
+            cb[c], cb[c + 1], b, h, w, law, p.dt, p.overlap_limit, wf, wm, wn, rec, zero, 0.0, roll
         )
         e_f += df
         e_v += dd
+        e_r += dr
     else:
         mw, e_el = zero, 0.0
-    i0, i1, law = bounds[c], bounds[c + 1], Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp)
-    e_f, e_v, e_g, e_d, st2, d2, m, e_el = pair_sweep(
-        i0, i1, dfirst[c], b, h, law, prm, box, ghost, vir, c, rec, mw, e_f, e_v, e_g, e_d, e_el
+    i0, i1 = bounds[c], bounds[c + 1]
+    law = Law(p.kn_pp, p.ks_pp, p.mu_pp, p.cbn_pp, p.cbt_pp, p.mur_pp, p.krf_pp)
+    e_f, e_v, e_g, e_d, e_r, st2, d2, m, e_el = pair_sweep(
+        i0,
+        i1,
+        dfirst[c],
+        b,
+        h,
+        law,
+        prm,
+        box,
+        ghost,
+        vir,
+        c,
+        rec,
+        mw,
+        e_f,
+        e_v,
+        e_g,
+        e_d,
+        e_r,
+        e_el,
+        roll,
+        per,
     )
     tally[c, _T_FRICTION] = e_f
     tally[c, _T_DASHPOT] = e_v
     tally[c, _T_GRAVITY] = e_g
     tally[c, _T_DAMPING] = e_d
     tally[c, _T_DISP2] = d2
+    tally[c, _T_ROLLING] = e_r
     flags[c] = st2 if st2 != 0 else st
     return mw, m, e_el
 
@@ -202,6 +247,7 @@ def _close_step(
     e_v = 0.0
     e_g = 0.0
     e_d = 0.0
+    e_r = 0.0
     dmax2 = 0.0
     for c in range(nchunk):
         i1 = bounds[c + 1]
@@ -213,6 +259,7 @@ def _close_step(
         e_v += tally[c, _T_DASHPOT]
         e_g += tally[c, _T_GRAVITY]
         e_d += tally[c, _T_DAMPING]
+        e_r += tally[c, _T_ROLLING]
         dmax2 = max(dmax2, tally[c, _T_DISP2])
         if flags[c] != 0:
             status = flags[c]
@@ -227,6 +274,7 @@ def _close_step(
     en.dashpot = e_v
     en.gravity_work = e_g
     en.damping = e_d
+    en.rolling = e_r
     if nw > 0:
         en.boundary_work += move_walls(w, h.wall_disp, p.kn_pw, p.dt)
     drift = 0.0
@@ -254,9 +302,11 @@ def _close_step(
 
 
 @njit(**JIT)
-def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec):
+def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec, roll, per):
     """Serial step loop, the one-chunk case (b `Bodies`, h lists, s scratch lists, w `WallSet`, BOX,
-    PARAMS, ENERGY, COUNTERS, rec `Records`). Three uses, one compiled kernel (compile only what a run uses):
+    PARAMS, ENERGY, COUNTERS, rec `Records`; roll None or True: rolling resistance, per None or True: the
+    periodic cell of BOX, each a compiled variant of its own, see `pairs.pair_sweep`). Three uses, one
+    compiled kernel (compile only what a run uses):
 
     - nsteps > 0, rec empty: `nsteps` steps;
     - nsteps = 0, rec empty: only the pending list rebuild, if one is flagged;
@@ -293,7 +343,7 @@ def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec):
             break
         mw, m, e_el = _chunk_step(
             zero, bounds, dfirst, cb, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,
-            rec,
+            rec, roll, per,
         )  # fmt: skip
         if record:
             break
@@ -309,7 +359,7 @@ def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec):
 
 
 @njit(**JIT_PAR)
-def run_parallel(nsteps, b, h, s, w, box, prm, energy, ctr, rec, nchunk):
+def run_parallel(nsteps, b, h, s, w, box, prm, energy, ctr, rec, roll, per, nchunk):
     """Parallel step loop over `nchunk` contiguous particle chunks (arguments as `run_serial`); the same
     results as `run_serial` up to the order of force summation. Returns the number of steps done."""
     n = b.pos.shape[0]
@@ -352,7 +402,7 @@ def run_parallel(nsteps, b, h, s, w, box, prm, energy, ctr, rec, nchunk):
         for c in prange(nchunk):
             _chunk_step(
                 c, bounds, dfirst, cb, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags,
-                energy, rec,
+                energy, rec, roll, per,
             )  # fmt: skip
         status = _close_step(
             bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,

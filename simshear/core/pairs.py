@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from simshear.core.contacts import pair_contact
+from simshear.core.contacts import pair_contact, rolling_contact
 from simshear.core.flags import JIT, JIT_INLINE
 from simshear.core.integrate import advance_one
 from simshear.core.periodic import min_image
@@ -36,13 +36,19 @@ NVIR = 5
 
 
 @njit(**JIT)
-def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v, e_g, e_d, e_el):
+def pair_sweep(
+    i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v, e_g, e_d, e_r, e_el, roll, per
+):
     """Rows i0..i1-1 of the lists h (`Lists`) over the particles b (`Bodies`) with the law `law`
     (`Law`), the PARAMS prm and the periodic cell box (`layout.BOX`); ghost (chunks, window, 3) the
     parallel step's ghost forces, vir (chunks, NVIR) the periodic cell's sums (set for chunk c), c the chunk.
-    Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), J per m, and
-    e_el (elastic energy, record mode) are continued from the values given.
-    Returns (e_f, e_v, e_g, e_d, status, max squared displacement since the build m^2 (inf on a
+    Accumulators e_f (friction), e_v (dashpot), e_g (gravity work), e_d (local damping), e_r (rolling),
+    J per m, and e_el (elastic energy, record mode) are continued from the values given. roll: None (no
+    rolling resistance) or True (the rolling springs h.mr with law.mur, law.krf); per: None (no periodic
+    cell) or True (minimum images in `box`). Numba compiles a variant per type and removes the `is not
+    None` branches from the variant without them, whose loop is then the plain one (a runtime flag cost
+    the sweep 6-8% for rolling, 10-18% for the periodic cell).
+    Returns (e_f, e_v, e_g, e_d, e_r, status, max squared displacement since the build m^2 (inf on a
     non-finite position), m contacts recorded, e_el)."""
     record = rec.i.shape[0] > 0
     p = prm[0]
@@ -53,19 +59,20 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
     gy = p.gy
     gravity = gx != 0.0 or gy != 0.0
     dashpot = law.cbn > 0.0 or law.cbt > 0.0
-    bx = box[0]
-    periodic = bx.lx > 0.0
-    lx, ly, off = bx.lx, bx.ly, bx.offset
-    ilx = 1.0 / lx if periodic else 0.0
-    ily = 1.0 / ly if periodic else 0.0
-    ujump = bx.shear_rate * ly
     sxx = sxy = syx = syy = kfx = 0.0
+    lx = ly = off = ilx = ily = ujump = x0 = y0 = margin = 0.0
+    if per is not None:
+        bx = box[0]
+        lx, ly, off, x0, y0, margin = bx.lx, bx.ly, bx.offset, bx.x0, bx.y0, bx.margin
+        ilx = 1.0 / lx
+        ily = 1.0 / ly
+        ujump = bx.shear_rate * ly
     # every array taken out of its bundle once, here: a bundle's field read inside the loops would cost
     # a reference count per read
     pos, vel, rot, omg, rad, mass = b.pos, b.vel, b.rot, b.omg, b.rad, b.mass
     invm, invI, force, moment, acc = b.invm, b.invI, b.force, b.moment, b.acc
-    nbr, cnt, ft, xb = h.nbr, h.cnt, h.ft, h.x_build
-    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap = rec
+    nbr, cnt, ft, mr, xb = h.nbr, h.cnt, h.ft, h.mr, h.x_build
+    r_i, r_j, r_point, r_normal, r_fn, r_ft, r_sliding, r_overlap, r_moment = rec
     dmax2 = 0.0
     status = 0
     # unsigned row and neighbour indices: numba then emits no negative-index wraparound on each array
@@ -84,22 +91,32 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
         fx = acc[i, 0]
         fy = acc[i, 1]
         mz = acc[i, 2]
+        edge = False
+        if per is not None:
+            # only a row that was within `margin` of a side at the list build can have a partner through
+            # the boundary: the others take the plain difference, which is then their minimum image
+            xr = xb[i, 0] - x0
+            yr = xb[i, 1] - y0
+            edge = not (xr > margin and xr < lx - margin and yr > margin and yr < ly - margin)
         for s in range(cnt[i]):
             j = np.uint64(nbr[i, s])
             dx = pos[j, 0] - xi
             dy = pos[j, 1] - yi
             k = 0
-            if periodic:
-                dx, dy, k = min_image(dx, dy, lx, ly, ilx, ily, off)
+            if per is not None:
+                if edge:
+                    dx, dy, k = min_image(dx, dy, lx, ly, ilx, ily, off)
             rj = rad[j]
             rs = ri + rj
             d2 = dx * dx + dy * dy
             if d2 >= rs * rs:
                 if not record:
                     ft[i, s] = 0.0
+                    if roll is not None:
+                        mr[i, s] = 0.0
                 continue
             dvx = vel[j, 0] - vxi
-            if periodic:
+            if per is not None:
                 dvx -= k * ujump
             adx = ady = awi = awj = sinv = 0.0
             if dashpot:
@@ -113,6 +130,12 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
                 dx, dy, d2, rs, ri, rj, dvx, vel[j, 1] - vyi, wi, omg[j], ft[i, s], law,
                 dashpot, dt, adx, ady, awi, awj, sinv,
             )  # fmt: skip
+            mrs = dr = 0.0
+            kr = 1.0
+            if roll is not None:
+                reff = ri * rj / rs
+                kr = law.krf * reff * reff
+                mrs, dr = rolling_contact(mr[i, s], wi - omg[j], kr, law.mur * reff * law.kn * ov, dt)
             if record:
                 r_i[m] = i
                 r_j[m] = j
@@ -124,7 +147,10 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
                 r_ft[m] = ftc
                 r_sliding[m] = sl
                 r_overlap[m] = ov
+                r_moment[m] = mrs
                 e_el += 0.5 * law.kn * ov * ov + (0.5 * fts * fts / law.ks if law.ks > 0.0 else 0.0)
+                if roll is not None:
+                    e_el += 0.5 * mrs * mrs / kr
                 m += 1
                 continue
             ft[i, s] = fts
@@ -132,7 +158,7 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
             e_v += dd
             if ov > ovfrac * min(ri, rj):
                 status = 2
-            if periodic:
+            if per is not None:
                 sxx += fxj * dx
                 sxy += fxj * dy
                 syx += fyj * dx
@@ -150,6 +176,14 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
             fx -= fxj
             fy -= fyj
             mz -= ai * ftc
+            if roll is not None:  # the rolling moment pair: +M_r on i, -M_r on j
+                mr[i, s] = mrs
+                e_r += dr
+                mz += mrs
+                if j < u1:
+                    acc[j, 2] -= mrs
+                else:
+                    ghost[c, j - u1, 2] -= mrs
         if record:
             continue
         if i < ud1:  # an earlier chunk still adds to this row: updated after the ghost reduction
@@ -168,13 +202,14 @@ def pair_sweep(i0, i1, d1, b, h, law, prm, box, ghost, vir, c, rec, m, e_f, e_v,
             dmax2 = d2i
         elif not (d2i < 1e300):
             dmax2 = np.inf
-    if periodic and not record:
-        vir[c, VIR_XX] = sxx
-        vir[c, VIR_XY] = sxy
-        vir[c, VIR_YX] = syx
-        vir[c, VIR_YY] = syy
-        vir[c, VIR_KFX] = kfx
-    return e_f, e_v, e_g, e_d, status, dmax2, m, e_el
+    if per is not None:
+        if not record:
+            vir[c, VIR_XX] = sxx
+            vir[c, VIR_XY] = sxy
+            vir[c, VIR_YX] = syx
+            vir[c, VIR_YY] = syy
+            vir[c, VIR_KFX] = kfx
+    return e_f, e_v, e_g, e_d, e_r, status, dmax2, m, e_el
 
 
 @njit(**JIT_INLINE)

@@ -257,7 +257,7 @@ class PeriodicShearTest:
             radius = mix_radii(sp.radii, [c * sp.copies for c in sp.counts], rng)
             w, h = sp.width, sp.gas_height
             pos = place_disks(radius * INITIAL_SCALE, (0.0, 0.0, w, h), rng, check=self.driver.check_stop)
-            self.driver.warmup(cfg.numerics.threads)
+            self.driver.warmup(cfg.numerics.threads, periodic=True)
             k = cfg.material.contact_stiffness()
             m = cfg.material
             eng = Engine(
