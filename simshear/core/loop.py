@@ -87,11 +87,11 @@ def _rebuilt(result, b, prm, ctr):
 
 
 @njit(**JIT)
-def _rebuild_serial(b, h, s, w, box, prm, energy, ctr):
+def _rebuild_serial(b, h, s, w, box, prm, energy, ctr, per):
     """The pending list rebuild (a periodic cell's particles wrapped first), booked by `_rebuilt`."""
-    if box[0].lx > 0.0:
+    if per is not None:
         energy[0].boundary_work += wrap_cell(b, box)
-    return _rebuilt(rebuild(b, h, s, w, box, prm[0].skin), b, prm, ctr)
+    return _rebuilt(rebuild(b, h, s, w, box, prm[0].skin, per), b, prm, ctr)
 
 
 @njit(**JIT)
@@ -223,7 +223,24 @@ def _chunk_step(
 
 @njit(**JIT)
 def _close_step(
-    bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy, ctr
+    bounds,
+    dfirst,
+    gwin,
+    b,
+    h,
+    w,
+    box,
+    prm,
+    ghost,
+    vir,
+    wrec_f,
+    wrec_m,
+    wrec_n,
+    tally,
+    flags,
+    energy,
+    ctr,
+    per,
 ):
     """After the chunks of a step: add up the wall records, ghost forces and tallies, advance the rows
     that received ghost forces (parallel step only), book the energy terms, move the walls (or the
@@ -278,7 +295,7 @@ def _close_step(
     if nw > 0:
         en.boundary_work += move_walls(w, h.wall_disp, p.kn_pw, p.dt)
     drift = 0.0
-    if box[0].lx > 0.0:
+    if per is not None:
         bx = box[0]
         bx.sxx = bx.sxy = bx.syx = bx.syy = 0.0
         kfx = 0.0
@@ -335,7 +352,7 @@ def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec, roll, per):
     mw, m, e_el = zero, zero, 0.0
     for _ in range(max(nsteps, 1)):
         if ctr[0].rebuild != 0:
-            status = _rebuild_serial(b, h, s, w, box, prm, energy, ctr)
+            status = _rebuild_serial(b, h, s, w, box, prm, energy, ctr, per)
             if status != 0:
                 break
             cb[1] = h.wc_n[0]
@@ -349,7 +366,7 @@ def run_serial(nsteps, b, h, s, w, box, prm, energy, ctr, rec, roll, per):
             break
         status = _close_step(
             bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,
-            ctr,
+            ctr, per,
         )  # fmt: skip
         done += 1
         if status != 0:
@@ -383,9 +400,9 @@ def run_parallel(nsteps, b, h, s, w, box, prm, energy, ctr, rec, roll, per, nchu
     status = 0
     for _ in range(nsteps):
         if ctr[0].rebuild != 0:
-            if box[0].lx > 0.0:
+            if per is not None:
                 energy[0].boundary_work += wrap_cell(b, box)
-            status = _rebuilt(rebuild_par(b, h, s, w, box, prm[0].skin, nchunk), b, prm, ctr)
+            status = _rebuilt(rebuild_par(b, h, s, w, box, prm[0].skin, nchunk, per), b, prm, ctr)
             if status != 0:
                 break
             if _ghost_windows(h.nbr, h.cnt, bounds, gwin, dfirst) > ghost.shape[1]:
@@ -406,7 +423,7 @@ def run_parallel(nsteps, b, h, s, w, box, prm, energy, ctr, rec, roll, per, nchu
             )  # fmt: skip
         status = _close_step(
             bounds, dfirst, gwin, b, h, w, box, prm, ghost, vir, wrec_f, wrec_m, wrec_n, tally, flags, energy,
-            ctr,
+            ctr, per,
         )  # fmt: skip
         done += 1
         if status != 0:

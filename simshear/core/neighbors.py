@@ -35,13 +35,14 @@ def spatial_order(pos: np.ndarray, cell: float) -> np.ndarray:
 
 
 @njit(**JIT)
-def cell_grid(pos, h, n, box):
+def cell_grid(pos, h, n, box, per):
     """Counting-sort cell list with cells of at least h: over the periodic cell of `box` (`layout.BOX`,
     lx > 0; the particles wrapped into it), else over the bounding box. Returns (xmin, ymin, hx, hy,
     nx, ny, start (ncell+1,), items (n,)); a periodic cell of fewer than 3 x 3 cells gives nx or ny < 3
-    (the caller refuses it) and empty lists."""
+    (the caller refuses it) and empty lists. per: None (no periodic cell) or True, a compiled variant
+    each (see `pairs.pair_sweep`)."""
     bx = box[0]
-    if bx.lx > 0.0:
+    if per is not None:
         nx = int(bx.lx / h)
         ny = int(bx.ly / h)
         if nx < 3 or ny < 3:
@@ -106,6 +107,7 @@ def build_rows(
     ft_new,
     mr_old,
     mr_new,
+    per,
 ):
     """Half Verlet rows i0..i1-1 into nbr_new/ft_new/mr_new (tangential and rolling springs carried from
     the old rows), over the
@@ -114,10 +116,9 @@ def build_rows(
     of partners any of these rows needed (> slots means overflow)."""
     xmin, ymin, hx, hy, nx, ny, start, items = grid
     bx = box[0]
-    periodic = bx.lx > 0.0
     lx, ly, off = bx.lx, bx.ly, bx.offset
-    ilx = 1.0 / lx if periodic else 0.0
-    ily = 1.0 / ly if periodic else 0.0
+    ilx = 1.0 / lx if lx > 0.0 else 0.0
+    ily = 1.0 / ly if ly > 0.0 else 0.0
     rmax = 0.5 * (min(hx, hy) - skin)  # cells are at least 2 r_max + skin wide
     slots = nbr_new.shape[1]
     need = 0
@@ -128,7 +129,7 @@ def build_rows(
         cx = min(int((xi - xmin) / hx), nx - 1)
         cy = min(int((yi - ymin) / hy), ny - 1)
         c = 0
-        if periodic:
+        if per is not None:
             for dyc in range(-1, 2):
                 gy = cy + dyc
                 sx = 0.0  # the x shift of the images in that row of cells
@@ -233,47 +234,51 @@ def _max_radius(rad):
 
 
 @njit(**JIT)
-def _set_margin(rad, skin, box):
+def _set_margin(rad, skin, box, per):
     """The neighbour cell 2 r_max + skin [m]; a periodic box keeps that plus a skin as its `margin`: a
     particle that far from every side at the build has no partner through the boundary (pairs.py)."""
     cell = 2.0 * _max_radius(rad) + skin
-    if box[0].lx > 0.0:
+    if per is not None:
         box[0].margin = cell + skin
     return cell
 
 
 @njit(**JIT)
-def rebuild(b, h, s, w, box, skin):
+def rebuild(b, h, s, w, box, skin, per):
     """Serial rebuild of both lists of h (`Lists`) into the scratch lists s, copied back if nothing
     overflowed (b `Bodies`, w `WallSet`, box the periodic cell `layout.BOX`, skin m). Returns (status,
     needed slots, needed wall capacity); the old lists are untouched on overflow or a periodic cell
-    too small for its neighbour cells."""
+    too small for its neighbour cells; per None or True as `cell_grid`)."""
     pos, rad = b.pos, b.rad
     n = pos.shape[0]
-    grid = cell_grid(pos, _set_margin(rad, skin, box), n, box)
-    if grid[4] < 3 or grid[5] < 3:
-        if box[0].lx > 0.0:
+    grid = cell_grid(pos, _set_margin(rad, skin, box, per), n, box, per)
+    if per is not None:
+        if grid[4] < 3 or grid[5] < 3:
             return CELL_TOO_SMALL, 0, 0
-    need = build_rows(0, n, pos, rad, skin, grid, box, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft, h.mr, s.mr)
+    need = build_rows(
+        0, n, pos, rad, skin, grid, box, h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft, h.mr, s.mr, per
+    )
     return _finish(b, h, s, w, skin, need)
 
 
 @njit(**JIT_PAR)
-def rebuild_par(b, h, s, w, box, skin, nchunk):
+def rebuild_par(b, h, s, w, box, skin, nchunk, per):
     """As `rebuild`, rows built in parallel chunks (each chunk writes only its own rows)."""
     pos, rad = b.pos, b.rad
     nbr, cnt, ft, nbr_s, cnt_s, ft_s = h.nbr, h.cnt, h.ft, s.nbr, s.cnt, s.ft
     mr, mr_s = h.mr, s.mr
     n = pos.shape[0]
-    grid = cell_grid(pos, _set_margin(rad, skin, box), n, box)
-    if grid[4] < 3 or grid[5] < 3:
-        if box[0].lx > 0.0:
+    grid = cell_grid(pos, _set_margin(rad, skin, box, per), n, box, per)
+    if per is not None:
+        if grid[4] < 3 or grid[5] < 3:
             return CELL_TOO_SMALL, 0, 0
     needs = np.zeros(nchunk, dtype=np.int64)
     for c in prange(nchunk):
         i0 = (n * c) // nchunk
         i1 = (n * (c + 1)) // nchunk
-        needs[c] = build_rows(i0, i1, pos, rad, skin, grid, box, nbr, cnt, ft, nbr_s, cnt_s, ft_s, mr, mr_s)
+        needs[c] = build_rows(
+            i0, i1, pos, rad, skin, grid, box, nbr, cnt, ft, nbr_s, cnt_s, ft_s, mr, mr_s, per
+        )
     need = 0
     for c in range(nchunk):
         need = max(need, needs[c])
