@@ -2,12 +2,55 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
 from simshear.config import Material, Numerics
 from simshear.core import ENERGY_GROWTH, NumericalError
 from simshear.engine import Engine
 from simshear.state import Particles, Walls
+
+
+class SceneStateMixin:
+    """The methods of a scene's own checkpointed state, a dataclass of plain scalars with at least
+    `stage` (its last value "done") and `warnings` (one warning per line) fields: checkpointed as the
+    attributes of a tree (`to_tree`, `from_tree`: keys it does not know are ignored, bytes decoded)."""
+
+    def warn(self, text: str) -> None:
+        self.warnings = f"{self.warnings}\n{text}" if self.warnings else text
+
+    def to_tree(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_tree(cls, tree: dict[str, Any]):
+        names = set(cls.__dataclass_fields__)
+        return cls(**{k: (v.decode() if isinstance(v, bytes) else v) for k, v in tree.items() if k in names})
+
+
+class ProgramMixin:
+    """What the driver asks a specimen scene's program (`simshear.driver.Program`) about its state `st`
+    (a `SceneStateMixin` dataclass of type `state_class`): finished, warnings, the state's tree."""
+
+    state_class: type
+
+    @property
+    def finished(self) -> bool:
+        return self.st.stage == "done"
+
+    @property
+    def warnings(self) -> str:
+        return self.st.warnings
+
+    def warn(self, text: str) -> None:
+        self.st.warn(text)
+
+    def state_tree(self) -> dict[str, Any]:
+        return self.st.to_tree()
+
+    def load_state(self, tree: dict[str, Any]) -> None:
+        self.st = self.state_class.from_tree(tree)
+
 
 # the engine's parameter names as the user sets them in a config
 _CONFIG_TERMS = {

@@ -44,7 +44,7 @@ the wall-contact mean stress, energy budget of the compression, coordination, sl
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from types import SimpleNamespace
 from typing import Any
 
@@ -55,7 +55,7 @@ from simshear.config import BiaxialConfig
 from simshear.driver import AnyOf, At, Driver, Operation, Periodic
 from simshear.engine import Engine
 from simshear.errors import ConfigError
-from simshear.scenes import check_energy_growth, overlap_warning, start_rolling
+from simshear.scenes import ProgramMixin, SceneStateMixin, check_energy_growth, overlap_warning, start_rolling
 from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
 from simshear.scenes.simple_shear import (
     BOTTOM,
@@ -104,7 +104,7 @@ def frame_cell(endpoints: np.ndarray, cfg) -> np.ndarray:  # noqa: ARG001 (the w
 
 
 @dataclass
-class BiaxialState:
+class BiaxialState(SceneStateMixin):
     """The scene's own checkpointed values (plain scalars)."""
 
     stage: str = "preparation"  # preparation | compression | done
@@ -122,21 +122,10 @@ class BiaxialState:
     overlap_warned: bool = False
     warnings: str = ""  # one warning per line
 
-    def warn(self, text: str) -> None:
-        self.warnings = f"{self.warnings}\n{text}" if self.warnings else text
-
     @property
     def deviatoric_strain(self) -> float:
         """eps_1 - eps_3, what the run file records as `shear_strain` [-]."""
         return self.axial_strain - self.lateral_strain
-
-    def to_tree(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_tree(cls, tree: dict[str, Any]) -> BiaxialState:
-        names = set(cls.__dataclass_fields__)
-        return cls(**{k: (v.decode() if isinstance(v, bytes) else v) for k, v in tree.items() if k in names})
 
 
 def set_servo_targets(eng: Engine, stress: float, walls=(LEFT, RIGHT)) -> None:
@@ -194,7 +183,7 @@ def boundary_strain_rate(walls) -> np.ndarray:
 # The run
 
 
-class BiaxialTest:
+class BiaxialTest(ProgramMixin):
     """The biaxial test's program (`simshear.driver.Program`): the simple-shear preparation and
     consolidation (`ShearTest.prepare`, whose steps read only the config's seed, specimen, walls,
     material, servo, consolidation and numerics, which a `BiaxialConfig` has alike), the isotropic
@@ -202,32 +191,16 @@ class BiaxialTest:
 
     timing_keys = ("prepare_s", "compression_s")
     preparation_key = "prepare_s"
+    state_class = BiaxialState
 
     def __init__(self, cfg: BiaxialConfig):
         self.cfg = cfg
         self.st = BiaxialState()
         self.driver: Driver | None = None
 
-    # -- what the driver asks ------------------------------------------------------------------
-    @property
-    def finished(self) -> bool:
-        return self.st.stage == "done"
-
-    @property
-    def warnings(self) -> str:
-        return self.st.warnings
-
-    def warn(self, text: str) -> None:
-        self.st.warn(text)
-
+    # -- what the driver asks (and `ProgramMixin`) ----------------------------------------------
     def stages(self, eng: Engine) -> list[CompressionStage]:  # noqa: ARG002
         return [] if self.finished else [CompressionStage(self)]
-
-    def state_tree(self) -> dict[str, Any]:
-        return self.st.to_tree()
-
-    def load_state(self, tree: dict[str, Any]) -> None:
-        self.st = BiaxialState.from_tree(tree)
 
     def status(self) -> dict[str, Any]:
         st = self.st

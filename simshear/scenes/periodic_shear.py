@@ -34,7 +34,7 @@ sigma_yy and `top_shear_stress` = -sigma_xy of the cell, plus `width`, `height`,
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -42,16 +42,16 @@ import numpy as np
 from simshear import measure
 from simshear.config import PeriodicShearConfig
 from simshear.core import OVERLAP, NumericalError
-from simshear.driver import AnyOf, At, Driver, Operation, Periodic
+from simshear.driver import Driver
 from simshear.engine import Engine
 from simshear.errors import ConfigError
-from simshear.scenes import check_energy_growth, overlap_warning
+from simshear.scenes import ProgramMixin, SceneStateMixin, check_energy_growth, overlap_warning
 from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan
 from simshear.scenes.simple_shear import (
     INITIAL_SCALE,
     PLACEMENT_COST_S,
+    ShearStage,
     _next_friction,
-    _ratio,
     contact_dict,
     max_overlap_ratio,
     unbalanced_ratio,
@@ -99,7 +99,7 @@ def void_ratio(eng: Engine, solid_area: float) -> float:
 
 
 @dataclass
-class PeriodicState:
+class PeriodicState(SceneStateMixin):
     """The scene's own checkpointed values (plain scalars)."""
 
     stage: str = "consolidation"  # consolidation | shear | done
@@ -116,17 +116,6 @@ class PeriodicState:
     records: int = 0
     overlap_warned: bool = False
     warnings: str = ""  # one warning per line
-
-    def warn(self, text: str) -> None:
-        self.warnings = f"{self.warnings}\n{text}" if self.warnings else text
-
-    def to_tree(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_tree(cls, tree: dict[str, Any]) -> PeriodicState:
-        names = set(cls.__dataclass_fields__)
-        return cls(**{k: (v.decode() if isinstance(v, bytes) else v) for k, v in tree.items() if k in names})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -161,6 +150,7 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
     gd = cfg.shear.shear_rate if shearing else 0.0
     dt = eng.time - st.t_last
     h_rate = (ly - st.h_last) / (ly * dt) if shearing and dt > 0 else 0.0
+    rate = cell_strain_rate(gd, h_rate)  # the cell's, the boundary's and the region's alike
     centre = np.array([cell["x0"] + 0.5 * lx, cell["y0"] + 0.5 * ly])
     fit = measure.circle_strain_rate(p.pos, p.vel, centre, 10.0 * (lx + ly))  # every disk
     census = measure.contact_census(c["i"], c["j"], c["sliding"], p.n)
@@ -173,9 +163,9 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
         "cell_offset": cell["offset"],
         "top_normal_stress": raw[1, 1],
         "top_shear_stress": -raw[0, 1],
-        "boundary_strain_rate": cell_strain_rate(gd, h_rate),
+        "boundary_strain_rate": rate,
         "stress": 0.5 * (raw + raw.T),
-        "strain_rate": cell_strain_rate(gd, h_rate),
+        "strain_rate": rate.copy(),
         "particle_strain_rate": fit.strain_rate,
         "spin": fit.spin,
         "void_ratio": e,
@@ -188,10 +178,9 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
         "max_overlap_ratio": max_overlap_ratio(p.radius, c),
     }
     row.update({f"energy_{k}": v for k, v in eng.energy().items()})
-    for region in ("circle", "all"):  # the cell is the measurement region
-        row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = measure.fabric_vectors(
-            c["normal"], c["fn"], c["ft"], None
-        )
+    fabric, tensor = measure.fabric_vectors(c["normal"], c["fn"], c["ft"], None)
+    for region in ("circle", "all"):  # the cell is the measurement region: one fabric for both
+        row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = fabric.copy(), tensor.copy()
     st.h_last, st.t_last = ly, eng.time
     return row
 
@@ -200,12 +189,13 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
 # The run
 
 
-class PeriodicShearTest:
+class PeriodicShearTest(ProgramMixin):
     """The periodic cell's program (`simshear.driver.Program`): preparation with its friction trials and
     consolidation (`prepare`), then the shear stage (`PeriodicShearStage`)."""
 
     timing_keys = ("prepare_s", "shear_s")
     preparation_key = "prepare_s"
+    state_class = PeriodicState
 
     def __init__(self, cfg: PeriodicShearConfig):
         self.cfg = cfg
@@ -213,26 +203,9 @@ class PeriodicShearTest:
         self.driver: Driver | None = None
         self._gas_state: dict[str, np.ndarray] | None = None
 
-    # -- what the driver asks ------------------------------------------------------------------
-    @property
-    def finished(self) -> bool:
-        return self.st.stage == "done"
-
-    @property
-    def warnings(self) -> str:
-        return self.st.warnings
-
-    def warn(self, text: str) -> None:
-        self.st.warn(text)
-
+    # -- what the driver asks (and `ProgramMixin`) ----------------------------------------------
     def stages(self, eng: Engine) -> list[PeriodicShearStage]:  # noqa: ARG002
         return [] if self.finished else [PeriodicShearStage(self)]
-
-    def state_tree(self) -> dict[str, Any]:
-        return self.st.to_tree()
-
-    def load_state(self, tree: dict[str, Any]) -> None:
-        self.st = PeriodicState.from_tree(tree)
 
     def status(self) -> dict[str, Any]:
         st = self.st
@@ -399,32 +372,10 @@ class PeriodicShearTest:
             self.st.warn(overlap_warning(row["max_overlap_ratio"], warn_at, f"gamma = {self.st.gamma:.4f}"))
 
 
-class PeriodicShearStage:
-    """Stage 2 (`simshear.driver.Stage`) on the clock of the shear strain gamma = gamma_dot (t - t0):
-    records every `output.series_interval`, frames every `output.frame_interval` and at
-    `output.frame_strains`, to `shear.target_shear_strain`."""
-
-    name = "shear"
-    timing_key = "shear_s"
-    tolerance = 1e-9
-    checkpoint_at_begin = True
-
-    def __init__(self, test: PeriodicShearTest):
-        out = test.cfg.output
-        self.test = test
-        self.end = test.cfg.shear.target_shear_strain
-        self.requested = At(out.frame_strains, fmt="gamma={:g}")
-        self.regular = Periodic(out.frame_interval, start=0.0)
-        self.operations = [
-            Operation("record", Periodic(out.series_interval, start=0.0), self._record),
-            Operation("frame", AnyOf(self.requested, self.regular), self._frame),
-        ]
-
-    def begin(self, driver: Driver, eng: Engine) -> None:
-        self.test.start_shear(eng)
-        at_zero = self.requested.mark_done(0.0)
-        self._write_frame(eng, "gamma=0" if at_zero else "start of shear")
-        self.regular.next = self.test.cfg.output.frame_interval
+class PeriodicShearStage(ShearStage):
+    """Stage 2 (`simshear.driver.Stage`): the simple-shear scene's stage (its triggers, records, frames,
+    checks and progress on the clock of the shear strain) with the cell's clock gamma = gamma_dot
+    (t - t0), its observables, and frames that store the cell's sides."""
 
     def clock(self, eng: Engine) -> float:
         st = self.test.st
@@ -439,30 +390,8 @@ class PeriodicShearStage:
     def observe(self, eng: Engine) -> dict[str, Any]:
         return observe(eng, self.test.cfg, self.test.st)
 
-    def check(self, eng: Engine, row: dict[str, Any]) -> None:
-        self.test.check_record(eng, row)
-
-    def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self.test.driver.write_row(eng, row)
-        self.test.st.records += 1
-
     def _write_frame(self, eng: Engine, label: str) -> None:
         self.test.driver.write_frame(eng, label, shear_strain=self.test.st.gamma, walls=cell_sides(eng.cell))
-
-    def _frame(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self._write_frame(eng, ",".join(labels))
-
-    def finish(self) -> None:
-        self.test.st.stage = "done"
-
-    def progress(self, eng: Engine, row: dict[str, Any]) -> dict[str, Any]:
-        return {
-            "stage": "shear",
-            "gamma": self.test.st.gamma,
-            "target": self.end,
-            "stress_ratio": _ratio(row["stress"]),
-            "step": eng.step,
-        }
 
 
 # ---------------------------------------------------------------------------------------------

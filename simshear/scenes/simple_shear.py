@@ -49,7 +49,7 @@ preparation is never resumed; a checkpoint inside the shear continues bit for bi
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -63,7 +63,14 @@ from simshear.driver import AnyOf, At, Driver, Operation, Periodic, ProgressFn
 from simshear.engine import Engine
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import CONTACT_FIELDS
-from simshear.scenes import build_engine, check_energy_growth, overlap_warning, start_rolling
+from simshear.scenes import (
+    ProgramMixin,
+    SceneStateMixin,
+    build_engine,
+    check_energy_growth,
+    overlap_warning,
+    start_rolling,
+)
 from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
 from simshear.specimen import mix_radii, place_disks
 from simshear.state import Particles, Walls
@@ -135,7 +142,7 @@ def frame_cell(endpoints: np.ndarray, cfg: SimpleShearConfig) -> np.ndarray:
 
 
 @dataclass
-class SceneState:
+class SceneState(SceneStateMixin):
     stage: str = "consolidation"  # consolidation | shear | done
     trial: int = 0
     mu_prep: float = 0.0
@@ -151,22 +158,9 @@ class SceneState:
     elastic0: float = 0.0  # elastic energy at the start of shear [J/m]
     overlap_warned: bool = False
     warnings: str = ""  # one warning per line
-
-    def warn(self, text: str) -> None:
-        self.warnings = f"{self.warnings}\n{text}" if self.warnings else text
-
     consolidation_steps: int = 0
     shear_start_step: int = 0
     records: int = 0
-
-    def to_tree(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_tree(cls, tree: dict[str, Any]) -> SceneState:
-        d = dict(tree)
-        names = set(cls.__dataclass_fields__)
-        return cls(**{k: (v.decode() if isinstance(v, bytes) else v) for k, v in d.items() if k in names})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -299,7 +293,7 @@ def nominal_shear_rate(shear, h: float) -> float:
     return shear.top_velocity / h
 
 
-class ShearTest:
+class ShearTest(ProgramMixin):
     """The simple-shear test's program (`simshear.driver.Program`): preparation with its friction trials
     and consolidation (`prepare`), then the shear stage (`ShearStage`). The preparation's steps are
     public (`grow`, `gas`, `settle`, `deposit`, `consolidate_once`) for studies of the specimen
@@ -307,6 +301,7 @@ class ShearTest:
 
     timing_keys = ("prepare_s", "shear_s")
     preparation_key = "prepare_s"
+    state_class = SceneState
 
     def __init__(self, cfg: SimpleShearConfig, specimen: tuple[Engine, SceneState] | None = None):
         """`specimen`: a consolidated engine and its scene state (from `prepare`) to shear instead of
@@ -317,26 +312,9 @@ class ShearTest:
         self._specimen = specimen
         self._gas_state: dict[str, np.ndarray] | None = None  # the one-dimensional preparations' gas
 
-    # -- what the driver asks ------------------------------------------------------------------
-    @property
-    def finished(self) -> bool:
-        return self.st.stage == "done"
-
-    @property
-    def warnings(self) -> str:
-        return self.st.warnings
-
-    def warn(self, text: str) -> None:
-        self.st.warn(text)
-
+    # -- what the driver asks (and `ProgramMixin`) ----------------------------------------------
     def stages(self, eng: Engine) -> list[ShearStage]:  # noqa: ARG002
         return [] if self.finished else [ShearStage(self)]
-
-    def state_tree(self) -> dict[str, Any]:
-        return self.st.to_tree()
-
-    def load_state(self, tree: dict[str, Any]) -> None:
-        self.st = SceneState.from_tree(tree)
 
     def status(self) -> dict[str, Any]:
         st = self.st
@@ -622,7 +600,7 @@ class ShearStage:
     def begin(self, driver: Driver, eng: Engine) -> None:
         self.test.start_shear(eng)
         at_zero = self.requested.mark_done(0.0)
-        driver.write_frame(eng, "gamma=0" if at_zero else "start of shear", shear_strain=self.test.st.gamma)
+        self._write_frame(eng, "gamma=0" if at_zero else "start of shear")
         self.regular.next = self.test.cfg.output.frame_interval
 
     def clock(self, eng: Engine) -> float:
@@ -652,8 +630,11 @@ class ShearStage:
         self.test.driver.write_row(eng, row)
         self.test.st.records += 1
 
+    def _write_frame(self, eng: Engine, label: str) -> None:
+        self.test.driver.write_frame(eng, label, shear_strain=self.test.st.gamma)
+
     def _frame(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self.test.driver.write_frame(eng, ",".join(labels), shear_strain=self.test.st.gamma)
+        self._write_frame(eng, ",".join(labels))
 
     def finish(self) -> None:
         self.test.st.stage = "done"
