@@ -11,6 +11,24 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def validate_config(tmp_path: Path, data: dict, *sets: str) -> subprocess.CompletedProcess:
+    """`simshear validate` of the config `data` (written as YAML in tmp_path) with `--set` overrides,
+    in a subprocess: what a user at the shell gets (exit code, stderr)."""
+    import yaml
+
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump(data))
+    args = [x for s in sets for x in ("--set", s)]
+    return subprocess.run(
+        [sys.executable, "-m", "simshear", "validate", str(path), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        check=False,
+    )
+
+
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory) -> Path:
     """One complete run of configs/tiny.yaml through the command line, made once per test process;

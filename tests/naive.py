@@ -56,6 +56,31 @@ def _rolling(m_old, wrel, kr, mlim, dt):
     return math.copysign(mlim, m) if abs(m) > mlim else m
 
 
+def _add_pair(p, i, j, shift, dv_shift, ft_old, f, m, kn, ks, mu, dt):
+    """The contact of i with j's image at x_j + shift moving with v_j + dv_shift (shift, dv_shift (2,)
+    zero for the particle itself): its force F (by i on j) and moments added to f (N, 2), m (N,).
+    Returns (F (2,), branch l = x_j + shift - x_i (2,), overlap)."""
+    l = p.pos[j] + shift - p.pos[i]
+    d = np.linalg.norm(l)
+    nrm = l / d
+    t = np.array([-nrm[1], nrm[0]])
+    ov = p.radius[i] + p.radius[j] - d
+    ai, aj = p.radius[i] - ov / 2, p.radius[j] - ov / 2
+    # material point velocities: v + omega z x (arm from centre)
+    vi = p.vel[i] + p.omega[i] * ai * t
+    vj = p.vel[j] + dv_shift - p.omega[j] * aj * t
+    dv = vj - vi
+    fn, ft = _law(ov, dv @ nrm, dv @ t, dv @ nrm, dv @ t, ft_old, kn, ks, mu, 0, 0, dt)
+    F = fn * nrm + ft * t
+    f[j] += F
+    f[i] -= F
+    # moment of F applied at the contact point about each centre (2D cross product)
+    cp = p.pos[i] + ai * nrm
+    m[j] += cross2(cp - (p.pos[j] + shift), F)
+    m[i] += cross2(cp - p.pos[i], -F)
+    return F, l, ov
+
+
 def forces(p, spring, params, walls=None, wall_spring=None, rolling=None):
     """Forces (N, 2) and moments (N,) at the current state, as one step of the engine computes them
     (contacts + gravity, before local damping), without dashpots' velocity estimate when beta = 0.
@@ -71,24 +96,7 @@ def forces(p, spring, params, walls=None, wall_spring=None, rolling=None):
     dt = params["dt"]
     kn, ks, mu = params["kn_pp"], params["ks_pp"], params["mu_pp"]
     for i, j in sorted(pairs_within(p.pos, p.radius)):
-        l = p.pos[j] - p.pos[i]
-        d = np.linalg.norm(l)
-        nrm = l / d
-        t = np.array([-nrm[1], nrm[0]])
-        ov = p.radius[i] + p.radius[j] - d
-        ai, aj = p.radius[i] - ov / 2, p.radius[j] - ov / 2
-        # material point velocities: v + omega z x (arm from centre)
-        vi = p.vel[i] + p.omega[i] * ai * t
-        vj = p.vel[j] - p.omega[j] * aj * t
-        dv = vj - vi
-        fn, ft = _law(ov, dv @ nrm, dv @ t, dv @ nrm, dv @ t, spring.get((i, j), 0.0), kn, ks, mu, 0, 0, dt)
-        F = fn * nrm + ft * t
-        f[j] += F
-        f[i] -= F
-        # moment of F applied at the contact point about each centre (2D cross product)
-        cp = p.pos[i] + ai * nrm
-        m[j] += cross2(cp - p.pos[j], F)
-        m[i] += cross2(cp - p.pos[i], -F)
+        _, _, ov = _add_pair(p, i, j, np.zeros(2), np.zeros(2), spring.get((i, j), 0.0), f, m, kn, ks, mu, dt)
         if rolling is not None:
             reff = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j])
             kr = rolling["beta_r"] * ks * reff**2
@@ -195,22 +203,8 @@ def periodic_forces(p, spring, params, cell, shear_rate):
     ly = cell[3]
     kn, ks, mu, dt = params["kn_pp"], params["ks_pp"], params["mu_pp"], params["dt"]
     for (i, j), (s, k) in sorted(periodic_images(p.pos, p.radius, cell).items()):
-        l = p.pos[j] + s - p.pos[i]
-        d = np.linalg.norm(l)
-        nrm = l / d
-        t = np.array([-nrm[1], nrm[0]])
-        ov = p.radius[i] + p.radius[j] - d
-        ai, aj = p.radius[i] - ov / 2, p.radius[j] - ov / 2
-        vi = p.vel[i] + p.omega[i] * ai * t
-        vj = p.vel[j] + np.array([k * shear_rate * ly, 0.0]) - p.omega[j] * aj * t
-        dv = vj - vi
-        fn, ft = _law(ov, dv @ nrm, dv @ t, dv @ nrm, dv @ t, spring.get((i, j), 0.0), kn, ks, mu, 0, 0, dt)
-        F = fn * nrm + ft * t
-        f[j] += F
-        f[i] -= F
-        cp = p.pos[i] + ai * nrm
-        m[j] += cross2(cp - (p.pos[j] + s), F)
-        m[i] += cross2(cp - p.pos[i], -F)
+        dv = np.array([k * shear_rate * ly, 0.0])
+        F, l, _ = _add_pair(p, i, j, s, dv, spring.get((i, j), 0.0), f, m, kn, ks, mu, dt)
         vir += np.outer(F, l)
     return f, m, vir
 

@@ -10,13 +10,10 @@ below 1e-3).
 from __future__ import annotations
 
 import copy
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-import yaml
-from conftest import ROOT
+from conftest import ROOT, validate_config
 
 from simshear import config as cfgmod
 from simshear.analysis.report import analyze_runs
@@ -161,20 +158,6 @@ def test_the_analysis_runs_on_the_whole_cell(tiny_cell, tmp_path):
     assert result is not None
 
 
-def _validate(tmp_path, data, *sets):
-    path = tmp_path / "p.yaml"
-    path.write_text(yaml.safe_dump(data))
-    args = [x for s in sets for x in ("--set", s)]
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", "validate", str(path), *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=ROOT,
-        check=False,
-    )
-
-
 @pytest.mark.parametrize(
     ("edit", "sets", "fragments"),
     [
@@ -188,7 +171,7 @@ def _validate(tmp_path, data, *sets):
     ],
 )
 def test_bad_input_exits_2_naming_the_key(tmp_path, edit, sets, fragments):
-    res = _validate(tmp_path, {**copy.deepcopy(TINY), **edit}, *sets)
+    res = validate_config(tmp_path, {**copy.deepcopy(TINY), **edit}, *sets)
     assert res.returncode == 2, (res.returncode, res.stderr)
     for f in fragments:
         assert f in res.stderr, (f, res.stderr)
