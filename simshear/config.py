@@ -617,23 +617,6 @@ class CellServo(Strict):
     )
 
 
-class CellConsolidation(Strict):
-    friction: NonNegative = Field(1.0, description="interparticle friction while consolidating [-]")
-    normal_stress: Positive = Field(
-        130.0e3, description="normal stress sigma_yy held by the height servo [Pa]"
-    )
-    stress_tolerance: float = Field(
-        0.01, gt=0.0, lt=1.0, description="settled when |sigma_yy - target| / target is below this [-]"
-    )
-    unbalanced_force_ratio: float = Field(
-        1.0e-3,
-        gt=0.0,
-        lt=1.0,
-        description="settled when mean unbalanced force / mean contact force is below [-]",
-    )
-    max_time: Positive = Field(5.0, description="give up consolidating after this simulated time [s]")
-
-
 class CellShear(Strict):
     friction: NonNegative = Field(0.4, description="interparticle friction while shearing [-]")
     normal_stress: Positive = Field(
@@ -663,7 +646,7 @@ class PeriodicShearConfig(Strict):
     specimen: CellSpecimen = CellSpecimen()
     material: CellMaterial = CellMaterial()
     servo: CellServo = CellServo()
-    consolidation: CellConsolidation = CellConsolidation()
+    consolidation: Consolidation = Consolidation()  # its normal_stress is the cell's sigma_yy
     shear: CellShear = CellShear()
     output: ShearOutput = ShearOutput()
     numerics: Numerics = Numerics()
