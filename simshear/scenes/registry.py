@@ -22,6 +22,7 @@ Lees-Edwards periodic shear cell), step by step:
      still to run; `state_tree()` / `load_state(tree)` hold its own checkpointed values (plain scalars
      and arrays); `status()` its attributes of `/simshear/status`; `warn(text)` and `warnings`;
      `finished`; `timing_keys` and `preparation_key` (its entries of the run's timing);
+     (`simshear.scenes.ProgramMixin` gives the state's part of this, over a `SceneStateMixin` dataclass);
      `numerics_changed()` (a resume with `--set numerics.*`);
    - each stage (`simshear.driver.Stage`): a clock (strain, steps or time) and its end, how to step
      toward a goal on it, `observe` (one record, SI units; region measurements from
