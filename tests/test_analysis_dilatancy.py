@@ -89,6 +89,25 @@ def test_critical_state_by_rate_and_fallback():
     assert cs3.reached is None and cs3.n_samples == np.sum(g >= 0.24 - 1e-12)
 
 
+def test_the_critical_state_provenance_names_the_criterion_applied():
+    # issue 20: the report's text wrote the defaults (0.05, 20%, 5) whatever criterion was applied
+    from simshear.analysis.stress_dilatancy import _critical_how
+
+    g = np.linspace(0, 0.3, 301)
+    qp = np.full_like(g, 0.45)
+    cs = D.critical_state_ratio(g, qp, np.zeros_like(g), final_fraction=0.3, rate_threshold=0.01, min_samples=7)
+    assert (cs.final_fraction, cs.rate_threshold, cs.min_samples) == (0.3, 0.01, 7)
+    how = _critical_how(cs)
+    assert "<= 0.01 in the last 30% of eps_s" in how and "0.05" not in how and "20%" not in how
+    with pytest.warns(RuntimeWarning):
+        cs2 = D.critical_state_ratio(g, qp, g + 1.0, final_fraction=0.3, rate_threshold=0.01, min_samples=7)
+    how2 = _critical_how(cs2)
+    assert "fewer than 7 records" in how2 and "last 30%" in how2 and "0.05" not in how2
+    # the defaults still read as they did
+    cs3 = D.critical_state_ratio(g, qp, np.zeros_like(g))
+    assert "<= 0.05 in the last 20% of eps_s" in _critical_how(cs3)
+
+
 def test_stress_dilatancy_on_data_obeying_eq21():
     # build a DEM-like series that obeys Eq (21) exactly, then check Eq 21 wins over Eq 22
     eps_s = np.linspace(0, 0.2, 801)

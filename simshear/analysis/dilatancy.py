@@ -21,6 +21,7 @@ data (one-sided), where degree 2 keeps the bias O(w^2) but the standard error gr
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -163,7 +164,9 @@ class CriticalState:
     method: "given", "rate" (mean q/p over samples in the final window whose |dilatancy rate| <= the
     threshold) or "final" (mean q/p over the final window); reached: True / False (rate criterion met or
     not; False means a fallback was used) / None (not assessed); spread: std of q/p over the samples used;
-    strain_from: start of the final window.
+    strain_from: start of the final window; final_fraction, rate_threshold, min_samples: the criterion
+    it was judged by (the arguments of :func:`critical_state_ratio`), so that a report states the
+    criterion that was applied rather than a copy of its defaults.
     """
 
     M: float
@@ -172,6 +175,9 @@ class CriticalState:
     n_samples: int
     spread: float
     strain_from: float
+    final_fraction: float = math.nan
+    rate_threshold: float = math.nan
+    min_samples: int = 0
 
 
 def critical_state_ratio(
@@ -197,6 +203,7 @@ def critical_state_ratio(
         raise ValueError("strain and stress_ratio must be non-empty (T,) arrays")
     if not 0 < final_fraction <= 1:
         raise ValueError("final_fraction must be in (0, 1]")
+    criterion = (float(final_fraction), float(rate_threshold), int(min_samples))
     fin = np.isfinite(s) & np.isfinite(r)
     smin, smax = np.min(s[fin]), np.max(s[fin])
     s_from = smax - final_fraction * (smax - smin)
@@ -208,7 +215,7 @@ def critical_state_ratio(
         calm = window & np.isfinite(rate) & (np.abs(rate) <= rate_threshold)
         if calm.sum() >= min_samples:
             return CriticalState(
-                float(r[calm].mean()), "rate", True, int(calm.sum()), float(r[calm].std()), s_from
+                float(r[calm].mean()), "rate", True, int(calm.sum()), float(r[calm].std()), s_from, *criterion
             )
         warnings.warn(
             f"critical state not reached: only {int(calm.sum())} samples in the last {final_fraction:.0%} "
@@ -220,7 +227,7 @@ def critical_state_ratio(
     else:
         reached = None
     return CriticalState(
-        float(r[window].mean()), "final", reached, int(window.sum()), float(r[window].std()), s_from
+        float(r[window].mean()), "final", reached, int(window.sum()), float(r[window].std()), s_from, *criterion
     )
 
 

@@ -128,14 +128,15 @@ def elastic_moduli(run: Run, obs: dict[str, np.ndarray]) -> dict[str, Any]:
 
 
 def _critical_how(crit) -> str:
+    """How M was found, in words, with the criterion `crit` was judged by (its own fields)."""
+    if crit.method == "given":
+        return f"given: M = {crit.M:g}"
+    rule = f"|d eps_v/d eps_s| <= {crit.rate_threshold:g} in the last {crit.final_fraction:.0%} of eps_s"
     if crit.method == "rate":
-        return (
-            f"mean q/p over the {crit.n_samples} records with |d eps_v/d eps_s| <= 0.05 in the last 20% "
-            f"of eps_s (from {crit.strain_from:.4g})"
-        )
+        return f"mean q/p over the {crit.n_samples} records with {rule} (from {crit.strain_from:.4g})"
     return (
-        "critical state NOT reached (fewer than 5 records with |d eps_v/d eps_s| <= 0.05 in the last "
-        f"20% of eps_s): mean q/p over the last 20% (eps_s >= {crit.strain_from:.4g}, {crit.n_samples} records)"
+        f"critical state NOT reached (fewer than {crit.min_samples} records with {rule}): mean q/p over "
+        f"the last {crit.final_fraction:.0%} (eps_s >= {crit.strain_from:.4g}, {crit.n_samples} records)"
     )
 
 
