@@ -181,7 +181,6 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
     fabric, tensor = measure.fabric_vectors(c["normal"], c["fn"], c["ft"], None)
     for region in ("circle", "all"):  # the cell is the measurement region: one fabric for both
         row[f"fabric_{region}"], row[f"fabric_{region}_tensor"] = fabric.copy(), tensor.copy()
-    st.h_last, st.t_last = ly, eng.time
     return row
 
 
@@ -389,6 +388,13 @@ class PeriodicShearStage(ShearStage):
 
     def observe(self, eng: Engine) -> dict[str, Any]:
         return observe(eng, self.test.cfg, self.test.st)
+
+    def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:
+        super()._record(eng, row, labels)
+        # the height's strain rate of the next record is measured from this one (observing changes
+        # nothing, so a record can be observed again)
+        st = self.test.st
+        st.h_last, st.t_last = eng.cell["ly"], eng.time
 
     def _write_frame(self, eng: Engine, label: str) -> None:
         self.test.driver.write_frame(eng, label, shear_strain=self.test.st.gamma, walls=cell_sides(eng.cell))
