@@ -400,7 +400,7 @@ class Driver:
     def continue_run(self) -> Program:
         """Run on from the checkpoint `resume` read, to the end."""
         rolling = getattr(getattr(self.cfg, "material", None), "rolling", None) is not None
-        self.warmup(self.eng.threads, rolling or self.eng.rolling)
+        self.warmup(self.eng.threads, rolling or self.eng.rolling, periodic=self.eng.periodic)
         return self._guarded(lambda: self._run_stages(self.eng, resumed=True))
 
     @classmethod

@@ -128,7 +128,9 @@ def test_the_energy_budget_balances(tiny_cell):
     assert work > 0 and abs(run.series["energy_error"][-1]) < 0.01 * work
 
 
-def test_interrupted_and_resumed_equals_uninterrupted(tiny_cell, tmp_path):
+def test_interrupted_and_resumed_equals_uninterrupted(tiny_cell, tmp_path, monkeypatch):
+    import simshear.driver
+
     cfg, _, _, ref = tiny_cell
     out = tmp_path / "cut.h5"
     seen = []
@@ -145,9 +147,36 @@ def test_interrupted_and_resumed_equals_uninterrupted(tiny_cell, tmp_path):
     cut = read_run(out)
     assert cut.status["state"] == "interrupted" and len(cut.series["time"]) == 7
     assert "box" in read_checkpoint(out)["engine"]
+    # the resume warms the periodic kernel, not the walls' one (whose compiling would have been booked
+    # as compile_s while the periodic kernel compiled inside the first step, as shear_s)
+    warmed = []
+    real = simshear.driver.warmup
+    monkeypatch.setattr(
+        simshear.driver, "warmup", lambda *a, **k: warmed.append((a, k)) or real(*a, **k)
+    )
     resume(out, quiet=True)
+    assert warmed and all(k.get("periodic") is True for _, k in warmed), warmed
     assert read_run(out).status["state"] == "complete"
     assert results_digest(out) == results_digest(ref)
+
+
+def test_observing_a_record_twice_gives_the_same_record(tiny_cell, tmp_path):
+    # issue 20: observe updated the height and time of the last record, so a second call measured the
+    # height's strain rate over no time
+    from simshear.scenes.periodic_shear import PeriodicShearStage
+
+    cfg, _, _, _ = tiny_cell
+    test = PeriodicShearTest(cfg)
+    driver = Driver(registry.get("periodic_shear"), test, cfg, tmp_path / "x.h5")
+    eng = test.prepare(driver)
+    stage = PeriodicShearStage(test)
+    test.start_shear(eng)
+    driver.current = stage
+    eng.run(200)
+    stage.clock(eng)
+    first, second = stage.observe(eng), stage.observe(eng)
+    assert first["strain_rate"][1, 1] != 0.0  # the height moved: a rate to measure
+    assert np.array_equal(first["strain_rate"], second["strain_rate"])
 
 
 def test_the_analysis_runs_on_the_whole_cell(tiny_cell, tmp_path):
