@@ -95,7 +95,9 @@ def test_the_critical_state_provenance_names_the_criterion_applied():
 
     g = np.linspace(0, 0.3, 301)
     qp = np.full_like(g, 0.45)
-    cs = D.critical_state_ratio(g, qp, np.zeros_like(g), final_fraction=0.3, rate_threshold=0.01, min_samples=7)
+    cs = D.critical_state_ratio(
+        g, qp, np.zeros_like(g), final_fraction=0.3, rate_threshold=0.01, min_samples=7
+    )
     assert (cs.final_fraction, cs.rate_threshold, cs.min_samples) == (0.3, 0.01, 7)
     how = _critical_how(cs)
     assert "<= 0.01 in the last 30% of eps_s" in how and "0.05" not in how and "20%" not in how

@@ -151,9 +151,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tiny_cell, tmp_path, monke
     # as compile_s while the periodic kernel compiled inside the first step, as shear_s)
     warmed = []
     real = simshear.driver.warmup
-    monkeypatch.setattr(
-        simshear.driver, "warmup", lambda *a, **k: warmed.append((a, k)) or real(*a, **k)
-    )
+    monkeypatch.setattr(simshear.driver, "warmup", lambda *a, **k: warmed.append((a, k)) or real(*a, **k))
     resume(out, quiet=True)
     assert warmed and all(k.get("periodic") is True for _, k in warmed), warmed
     assert read_run(out).status["state"] == "complete"

@@ -227,7 +227,13 @@ def critical_state_ratio(
     else:
         reached = None
     return CriticalState(
-        float(r[window].mean()), "final", reached, int(window.sum()), float(r[window].std()), s_from, *criterion
+        float(r[window].mean()),
+        "final",
+        reached,
+        int(window.sum()),
+        float(r[window].std()),
+        s_from,
+        *criterion,
     )
 
 
