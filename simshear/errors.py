@@ -6,7 +6,6 @@ problem (a file that is not a simshear run, a file that cannot be written), 130 
 
 from __future__ import annotations
 
-EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_NUMERICAL = 3
 EXIT_IO = 4

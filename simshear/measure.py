@@ -68,7 +68,6 @@ __all__ = [
     "fabric_vectors",
     "harmonic_fit",
     "sliding_fraction",
-    "void_ratio_circle",
     "void_ratio_polygon",
 ]
 
@@ -244,11 +243,6 @@ def _void(solid: float, area: float) -> VoidRatio:
     if solid <= 0:
         raise ValueError("no solid in the region: void ratio undefined")
     return VoidRatio(e=(area - solid) / solid, porosity=1.0 - solid / area, solid_area=solid, area=area)
-
-
-def void_ratio_circle(pos, radius, centre, R: float) -> VoidRatio:
-    """Void ratio inside the circle (centre [m], R [m]), with exact disk-circle intersection areas."""
-    return _void(float(disk_circle_overlap(pos, radius, centre, R).sum()), np.pi * float(R) ** 2)
 
 
 def void_ratio_polygon(pos, radius, vertices) -> VoidRatio:

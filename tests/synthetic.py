@@ -1,4 +1,6 @@
-"""Seeded generators of synthetic contact networks with known second-order anisotropies.
+"""Seeded generators of synthetic contact networks with known second-order anisotropies, and the
+reference formulas the tests compare the analysis with (Eq 9 summed over contacts, tensors from their
+invariants).
 
 Contact normals follow Eq (3) with (a, theta_a); fn follows Eq (4) and ft Eq (5) exactly at each contact's
 direction (plus optional Gaussian noise); branch vectors are l * n with constant l. Angles [rad],
@@ -108,3 +110,27 @@ def square_lattice(n: int, r: float, fx: float, fy: float, tau: float = 0.0):
     ft = np.concatenate([np.full(i_h.size, 2 * r * tau), np.full(i_v.size, -2 * r * tau)])
     point = pos[i] + r * normal
     return pos, radius, i, j, point, normal, fn, ft
+
+
+def stress_from_contacts(normal, fn, ft, branch, area: float) -> np.ndarray:
+    """Eq (9), the reference: sigma_ab = (1/A) sum_c F_a l_b, symmetrised, compression-positive [Pa for
+    N/m forces, m branches]; normal (M, 2) unit normals i -> j, fn, ft (M,) [N/m], branch (M, 2)
+    l = x_j - x_i [m], area [m^2]; F = fn n + ft t with t = rot90(n)."""
+    n = np.asarray(normal, dtype=float)
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    F = np.asarray(fn, dtype=float)[:, None] * n + np.asarray(ft, dtype=float)[:, None] * t
+    s = F.T @ np.asarray(branch, dtype=float) / area
+    return 0.5 * (s + s.T)
+
+
+def tensor_from_invariants(p, q, theta) -> np.ndarray:
+    """Symmetric tensor (..., 2, 2) with mean p, deviator magnitude q and major direction theta [rad]:
+    S = p I + q [[-cos 2theta, -sin 2theta], [-sin 2theta, cos 2theta]] (the inverse of
+    `simshear.analysis.tensors.principal`)."""
+    p, q, theta = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (p, q, theta)))
+    c, s = np.cos(2 * theta), np.sin(2 * theta)
+    out = np.empty(p.shape + (2, 2))
+    out[..., 0, 0] = p - q * c
+    out[..., 1, 1] = p + q * c
+    out[..., 0, 1] = out[..., 1, 0] = -q * s
+    return out

@@ -67,11 +67,9 @@ def test_local_linear_and_validation():
     assert np.all(np.isnan(few.dydx))
 
 
-def test_cumulative_and_rate_ratio():
+def test_cumulative():
     t = np.linspace(0, 2, 201)
     np.testing.assert_allclose(D.cumulative(t, 3 * t**0), 3 * t, atol=1e-12)
-    r = D.rate_ratio(np.array([-1.0, 2.0, 1.0]), np.array([2.0, 0.0, -1.0]))
-    assert r[0] == -0.5 and np.isnan(r[1]) and np.isnan(r[2])
 
 
 def test_critical_state_by_rate_and_fallback():

@@ -154,11 +154,7 @@ def test_angle_convention():
     np.testing.assert_allclose(F.tangent(n[None])[0], np.array([-np.cos(d(30)), -np.sin(d(30))]))
 
 
-def test_series_and_validation():
-    nets = [make_network(1000, 0.1 * k, d(10 * k), seed=k) for k in range(1, 4)]
-    res = [F.analyse_fabric(n.normal, n.fn, n.ft) for n in nets]
-    ser = F.anisotropy_series(res, "tensor")
-    assert ser["a"].shape == (3,) and np.all(np.diff(ser["a"]) > 0)
+def test_validation():
     with pytest.raises(ValueError):
         F.analyse_fabric(np.ones((3, 2)), np.ones(3), np.ones(3))  # not unit
     with pytest.raises(ValueError):

@@ -14,10 +14,10 @@ import h5py
 import numpy as np
 import pytest
 from conftest import ROOT
+from synthetic import tensor_from_invariants
 
 from simshear.analysis import report
 from simshear.analysis.runs import frame_centre
-from simshear.analysis.tensors import tensor_from_invariants
 from simshear.errors import ConfigError
 
 FIGS = [

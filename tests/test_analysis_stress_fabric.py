@@ -8,6 +8,8 @@ a second-order discrepancy. The stratified generator reproduces the continuous i
 so the discrepancy can be measured without sampling noise.
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -16,9 +18,9 @@ from simshear.analysis import stress_fabric as SF
 from simshear.analysis.tensors import major_direction, non_coaxiality, stress_ratio
 
 try:
-    from synthetic import make_network
+    from synthetic import make_network, stress_from_contacts
 except ImportError:
-    from tests.synthetic import make_network
+    from tests.synthetic import make_network, stress_from_contacts
 
 d = np.radians
 BASE = dict(a=1.0, theta_a=d(20), a_n=0.8, theta_n=d(40), a_t=0.3, theta_t=d(60))
@@ -30,14 +32,28 @@ def _scaled(s):
 
 def _sigma(pars, M=4000, seed=2, **kw):
     net = make_network(M, **pars, method="stratified", seed=seed, **kw)
-    return net, SF.stress_from_contacts(net.normal, net.fn, net.ft, net.branch, area=1.0)
+    return net, stress_from_contacts(net.normal, net.fn, net.ft, net.branch, area=1.0)
+
+
+def _compare(sigma, a, theta_a, a_n, theta_n, a_t, theta_t):
+    """The q/p of sigma (2, 2) beside Eqs 14, 16 and the vector form, with their directions [rad]."""
+    ts = major_direction(sigma)
+    vec, thv = SF.stress_ratio_vector(a, theta_a, a_n, theta_n, a_t, theta_t)
+    return SimpleNamespace(
+        measured=stress_ratio(sigma),
+        theta_sigma=ts,
+        eq14=SF.stress_ratio_eq14(a, theta_a, a_n, theta_n, a_t, theta_t, ts),
+        eq16=SF.stress_ratio_eq16(a, a_n, a_t),
+        vector=vec,
+        theta_vector=thv,
+    )
 
 
 @pytest.mark.parametrize("s", [0.4, 0.2, 0.1, 0.05])
 def test_eq14_matches_eq9_to_second_order(s):
     pars = _scaled(s)
     net, sig = _sigma(pars)
-    c = SF.compare_stress_fabric(sig, **pars)
+    c = _compare(sig, **pars)
     rel = (c.eq14 - c.measured) / c.measured
     expected = pars["a"] * pars["a_n"] * np.cos(2 * (pars["theta_a"] - pars["theta_n"])) / 2
     assert rel == pytest.approx(expected, rel=1e-3, abs=1e-9)  # 0.306 s^2: second order
@@ -55,7 +71,7 @@ def test_discrepancy_with_fitted_parameters_scales_like_a_squared():
         pars = _scaled(s)
         net, sig = _sigma(pars)
         r = F.analyse_fabric(net.normal, net.fn, net.ft).tensor  # paper's f0 = <fn>
-        c = SF.compare_stress_fabric(sig, r.a, r.theta_a, r.a_n, r.theta_n, r.a_t, r.theta_t)
+        c = _compare(sig, r.a, r.theta_a, r.a_n, r.theta_n, r.a_t, r.theta_t)
         rels.append(abs(c.eq14 - c.measured) / c.measured)
     rels = np.array(rels)
     assert rels[0] < 0.03  # stated tolerance at a = 0.4
@@ -87,10 +103,10 @@ def test_eq9_is_compression_positive_and_p_is_exact():
 def test_random_network_eq14_within_sampling_error():
     pars = _scaled(0.3)
     net = make_network(20000, **pars, noise_n=0.2, noise_t=0.05, seed=11)
-    sig = SF.stress_from_contacts(net.normal, net.fn, net.ft, net.branch, area=1.0)
+    sig = stress_from_contacts(net.normal, net.fn, net.ft, net.branch, area=1.0)
     r = F.analyse_fabric(net.normal, net.fn, net.ft)
     for est in (r.tensor, r.binned):
-        c = SF.compare_stress_fabric(sig, est.a, est.theta_a, est.a_n, est.theta_n, est.a_t, est.theta_t)
+        c = _compare(sig, est.a, est.theta_a, est.a_n, est.theta_n, est.a_t, est.theta_t)
         # second-order term ~0.15*0.09 = 1.4% plus sampling errors of ~0.01 in the a's
         assert abs(c.eq14 - c.measured) < 0.02
         assert c.eq16 > c.measured
@@ -104,5 +120,3 @@ def test_eq16_is_upper_bound_and_equal_when_coaxial():
     np.testing.assert_allclose(t, th)
     v2, _ = SF.stress_ratio_vector(0.3, 0.0, 0.2, 1.0, 0.05, -0.5)
     assert v2 < SF.stress_ratio_eq16(0.3, 0.2, 0.05)
-    with pytest.raises(ValueError):
-        SF.stress_from_contacts(np.zeros((2, 2)), np.zeros(2), np.zeros(2), np.zeros((2, 2)), area=0.0)

@@ -7,6 +7,11 @@ from hypothesis import strategies as st
 
 from simshear.analysis import tensors as T
 
+try:
+    from synthetic import tensor_from_invariants
+except ImportError:
+    from tests.synthetic import tensor_from_invariants
+
 
 def test_simple_shear_directions():
     # v_x = gd * y: L = [[0, gd], [0, 0]], compression-positive strain rate -(L + L^T)/2
@@ -14,8 +19,8 @@ def test_simple_shear_directions():
     L = np.array([[0.0, gd], [0.0, 0.0]])
     e = -0.5 * (L + L.T)
     assert np.degrees(T.major_direction(e)) == pytest.approx(45.0)
-    assert T.shear_strain_rate(e) == pytest.approx(gd)  # NOTES: eps_s_dot = gammadot
-    assert T.volumetric_strain_rate(e) == pytest.approx(0.0)
+    assert 2.0 * T.deviator_magnitude(e) == pytest.approx(gd)  # NOTES: eps_s_dot = 2 q(e) = gammadot
+    assert np.trace(e) == pytest.approx(0.0)  # no volume change
     # the most compressive direction really is (-1, 1)/sqrt2
     u = np.array([-1.0, 1.0]) / np.sqrt(2)
     assert u @ e @ u == pytest.approx(gd / 2)
@@ -27,7 +32,7 @@ def test_vertical_compression_is_zero_deg_and_horizontal_is_90():
     assert np.degrees(T.major_direction(np.diag([3.0, 1.0]))) == pytest.approx(90.0)
     pr = T.principal(s)
     assert (pr.p, pr.q, pr.sigma1, pr.sigma2) == pytest.approx((2.0, 1.0, 3.0, 1.0))
-    assert T.mobilised_friction_angle(s) == pytest.approx(np.arcsin(0.5))
+    assert T.friction_angle(T.stress_ratio(s)) == pytest.approx(np.arcsin(0.5))
 
 
 @settings(max_examples=60, deadline=None)
@@ -37,7 +42,7 @@ def test_vertical_compression_is_zero_deg_and_horizontal_is_90():
     th=st.floats(-np.pi / 2 + 1e-6, np.pi / 2),
 )
 def test_roundtrip_and_q_definition(p, q, th):
-    s = T.tensor_from_invariants(p, q, th)
+    s = tensor_from_invariants(p, q, th)
     pr = T.principal(s)
     assert pr.p == pytest.approx(p)
     assert pr.q == pytest.approx(q, abs=1e-12)
@@ -53,7 +58,7 @@ def test_roundtrip_and_q_definition(p, q, th):
 
 def test_time_series_shapes():
     th = np.linspace(-1.5, 1.5, 7)
-    s = T.tensor_from_invariants(np.full(7, 2.0), np.full(7, 0.5), th)
+    s = tensor_from_invariants(np.full(7, 2.0), np.full(7, 0.5), th)
     assert s.shape == (7, 2, 2)
     np.testing.assert_allclose(T.major_direction(s), th, atol=1e-12)
     np.testing.assert_allclose(T.stress_ratio(s), 0.25)

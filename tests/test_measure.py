@@ -120,9 +120,7 @@ def test_void_ratio_of_square_lattice():
     quad = np.array([[-h, -h], [h, -h], [h, h], [-h, h]]) + r  # centres sit at odd multiples of r
     v = ms.void_ratio_polygon(pos, rad, quad)
     assert v.e == pytest.approx((4 - np.pi) / np.pi, rel=1e-12)
-    vc = ms.void_ratio_circle(pos, rad, [r, r], 0.03)  # R = 7.5 r: rim granularity of a few %
-    assert vc.e == pytest.approx((4 - np.pi) / np.pi, rel=0.1)
-    assert vc.porosity == pytest.approx(vc.e / (1 + vc.e))
+    assert v.porosity == pytest.approx(v.e / (1 + v.e))
 
 
 # ------------------------------------------------------------------ stress

@@ -4,7 +4,7 @@ Modules (one concept each):
 
 - ``tensors``        p, q, q/p, sin(phi), major principal directions, non-coaxiality (Eqs 1, 2, 15)
 - ``fabric``         contact-normal and contact-force distributions, second-order Fourier fits (Eqs 3-8)
-- ``stress_fabric``  stress from contacts (Eq 9) and the stress-fabric-force relations (Eqs 14, 16)
+- ``stress_fabric``  the stress-fabric-force relations (Eqs 14, 16) from the stress of contacts (Eq 9)
 - ``dilatancy``      robust strain-rate ratios, strain paths, critical-state M, stress-dilatancy (Eqs 17-22)
 - ``boundary``       the specimen's stress and strain increments from its walls
 - ``elastic``        affine isotropic moduli of a disk packing and elastic strain increments (plastic strains)

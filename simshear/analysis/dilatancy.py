@@ -37,7 +37,6 @@ __all__ = [
     "eq22",
     "local_derivative",
     "window_slices",
-    "rate_ratio",
     "strain_path",
     "stress_dilatancy",
 ]
@@ -135,14 +134,6 @@ def strain_path(increments) -> tuple[np.ndarray, np.ndarray]:
     dv = d[:, 0, 0] + d[:, 1, 1]
     ds = np.hypot(d[:, 0, 0] - d[:, 1, 1], d[:, 0, 1] + d[:, 1, 0])
     return np.concatenate([[0.0], np.cumsum(dv)]), np.concatenate([[0.0], np.cumsum(ds)])
-
-
-def rate_ratio(eps_v_dot, eps_s_dot, min_shear_rate: float = 0.0) -> np.ndarray:
-    """Instantaneous eps_v_dot / eps_s_dot (T,), NaN where eps_s_dot <= ``min_shear_rate`` [1/s]."""
-    v = np.asarray(eps_v_dot, dtype=float)
-    s = np.asarray(eps_s_dot, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(s > min_shear_rate, v / np.where(s > 0, s, 1.0), np.nan)
 
 
 def eq21(M, stress_ratio, theta_sigma, theta_eps):

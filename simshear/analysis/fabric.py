@@ -58,7 +58,7 @@ Angles are radians internally, wrapped to (-pi/2, pi/2]; results also provide de
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -74,7 +74,6 @@ __all__ = [
     "Anisotropy",
     "FabricResult",
     "analyse_fabric",
-    "anisotropy_series",
     "contact_angles",
     "contact_distribution",
     "direction",
@@ -376,13 +375,3 @@ def analyse_fabric(
         tensor=_anisotropy("tensor", tensor, *hists, **se),
         bin_deg=bin_deg,
     )
-
-
-def anisotropy_series(results, estimator: str = "binned") -> dict[str, np.ndarray]:
-    """Stack one estimator's parameters over a sequence of :class:`FabricResult` (e.g. over strain).
-
-    Returns a dict of (T,) arrays keyed by the :class:`Anisotropy` field names (angles in radians).
-    """
-    rows = [r.estimator(estimator) for r in results]
-    keys = [f.name for f in fields(Anisotropy) if f.name != "estimator"]
-    return {k: np.array([getattr(r, k) for r in rows], dtype=float) for k in keys}

@@ -1,4 +1,5 @@
-"""Stress from contacts (Eq 9) and the stress-fabric-force relations (Eqs 14 and 16).
+"""The stress-fabric-force relations (Eqs 14 and 16) and the stress from contacts they derive from (Eq 9,
+measured while a run records: `simshear.measure.circle_stress`).
 
 Eq (9): sigma_ab = (1/A) sum_c F_a l_b with F = fn n + ft t the force exerted BY i ON j, t = rot90(n),
 and l = x_j - x_i the branch vector; this is compression-positive for repulsive contacts. A is the area of
@@ -26,43 +27,15 @@ f0 = <fn> the relations carry a relative error of order a*a_n (second order).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from simshear.analysis.fabric import tangent
-from simshear.analysis.tensors import major_direction, stress_ratio, wrap_axial
+from simshear.analysis.tensors import wrap_axial
 
 __all__ = [
-    "StressFabric",
-    "compare_stress_fabric",
-    "stress_from_contacts",
     "stress_ratio_eq14",
     "stress_ratio_eq16",
     "stress_ratio_vector",
 ]
-
-
-def stress_from_contacts(normal, fn, ft, branch, area: float, symmetric: bool = True) -> np.ndarray:
-    """Eq (9): sigma_ab = (1/A) sum_c F_a l_b, compression-positive [Pa for N/m forces, m branches].
-
-    normal (M, 2) unit normals i -> j; fn, ft (M,) [N/m]; branch (M, 2) l = x_j - x_i [m]; area [m^2].
-    ``symmetric=True`` returns (sigma + sigma^T)/2 (the antisymmetric part vanishes only when every
-    particle is in moment balance); otherwise the raw (2, 2) sum.
-    """
-    n = np.asarray(normal, dtype=float)
-    fn = np.asarray(fn, dtype=float)
-    ft = np.asarray(ft, dtype=float)
-    l = np.asarray(branch, dtype=float)
-    if n.ndim != 2 or n.shape[1] != 2 or l.shape != n.shape:
-        raise ValueError("normal and branch must have shape (M, 2)")
-    if fn.shape != (n.shape[0],) or ft.shape != (n.shape[0],):
-        raise ValueError("fn and ft must have shape (M,)")
-    if not area > 0:
-        raise ValueError("area must be positive")
-    F = fn[:, None] * n + ft[:, None] * tangent(n)
-    s = F.T @ l / area
-    return 0.5 * (s + s.T) if symmetric else s
 
 
 def stress_ratio_vector(a, theta_a, a_n, theta_n, a_t, theta_t):
@@ -91,43 +64,3 @@ def stress_ratio_eq14(a, theta_a, a_n, theta_n, a_t, theta_t, theta_sigma):
 def stress_ratio_eq16(a, a_n, a_t):
     """Eq (16): q/p = (a + a_n + a_t)/2 (coaxial Rothenburg-Bathurst relation). Broadcasts."""
     return 0.5 * (np.asarray(a) + np.asarray(a_n) + np.asarray(a_t))
-
-
-@dataclass(frozen=True)
-class StressFabric:
-    """Measured q/p against Eqs (14), (16) and the vector form; arrays (T,) or floats. Angles [rad]."""
-
-    measured: np.ndarray
-    theta_sigma: np.ndarray
-    eq14: np.ndarray
-    eq16: np.ndarray
-    vector: np.ndarray
-    theta_vector: np.ndarray
-
-    @property
-    def error_eq14(self):
-        """Eq 14 minus measured q/p."""
-        return self.eq14 - self.measured
-
-    @property
-    def error_eq16(self):
-        """Eq 16 minus measured q/p."""
-        return self.eq16 - self.measured
-
-
-def compare_stress_fabric(sigma, a, theta_a, a_n, theta_n, a_t, theta_t) -> StressFabric:
-    """Compare the stress ratio of ``sigma`` (..., 2, 2) with Eqs (14), (16) and the vector form.
-
-    The anisotropy parameters are arrays broadcastable to sigma's leading shape (angles [rad]), e.g.
-    from :func:`simshear.analysis.fabric.anisotropy_series`.
-    """
-    ts = major_direction(sigma)
-    vec, thv = stress_ratio_vector(a, theta_a, a_n, theta_n, a_t, theta_t)
-    return StressFabric(
-        measured=stress_ratio(sigma),
-        theta_sigma=ts,
-        eq14=stress_ratio_eq14(a, theta_a, a_n, theta_n, a_t, theta_t, ts),
-        eq16=stress_ratio_eq16(a, a_n, a_t),
-        vector=vec,
-        theta_vector=thv,
-    )

@@ -50,8 +50,7 @@ QUANTITIES = (
     ("mae_eq21", "MAE of Eq 21 vs dilatancy"),
     ("inertial_number.I", "inertial number I"),
 )
-#: runs.csv columns that are not swept keys
-_FIXED = ("index", "hash")
+#: the runs.csv column that follows the swept keys
 _AFTER_KEYS = "status"
 REALISATION_KEY = "seed"
 

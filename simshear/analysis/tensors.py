@@ -35,13 +35,9 @@ __all__ = [
     "friction_angle",
     "major_direction",
     "mean_stress",
-    "mobilised_friction_angle",
     "non_coaxiality",
     "principal",
-    "shear_strain_rate",
     "stress_ratio",
-    "tensor_from_invariants",
-    "volumetric_strain_rate",
     "wrap_axial",
 ]
 
@@ -87,14 +83,6 @@ def friction_angle(ratio) -> np.ndarray:
         return np.where((r >= 0) & (r <= 1), np.arcsin(np.clip(r, 0.0, 1.0)), np.nan)
 
 
-def mobilised_friction_angle(s) -> np.ndarray:
-    """Mobilised friction angle phi [rad] with sin(phi) = q/p = (s1 - s2)/(s1 + s2) (Eq 15).
-
-    NaN where q/p is outside [0, 1] (tension or p == 0).
-    """
-    return friction_angle(stress_ratio(s))
-
-
 def major_direction(s) -> np.ndarray:
     """Direction [rad] of the MAJOR principal axis, counterclockwise from +y, in (-pi/2, pi/2].
 
@@ -126,31 +114,12 @@ class Principal:
         with np.errstate(divide="ignore", invalid="ignore"):
             return self.q / self.p
 
-    @property
-    def theta_deg(self) -> np.ndarray:
-        """Major direction in degrees, in (-90, 90]."""
-        return np.degrees(self.theta)
-
 
 def principal(s) -> Principal:
     """p, q, principal values and major direction of ``s`` (..., 2, 2)."""
     p = mean_stress(s)
     q = deviator_magnitude(s)
     return Principal(p=p, q=q, sigma1=p + q, sigma2=p - q, theta=major_direction(s))
-
-
-def tensor_from_invariants(p, q, theta) -> np.ndarray:
-    """Symmetric tensor with mean p, deviator magnitude q and major direction theta [rad]. Shape (..., 2, 2).
-
-    S = p I + q [[-cos 2theta, -sin 2theta], [-sin 2theta, cos 2theta]] (the inverse of :func:`principal`).
-    """
-    p, q, theta = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (p, q, theta)))
-    c, s = np.cos(2 * theta), np.sin(2 * theta)
-    out = np.empty(p.shape + (2, 2))
-    out[..., 0, 0] = p - q * c
-    out[..., 1, 1] = p + q * c
-    out[..., 0, 1] = out[..., 1, 0] = -q * s
-    return out
 
 
 def non_coaxiality(theta_1, theta_2) -> np.ndarray:
@@ -160,18 +129,3 @@ def non_coaxiality(theta_1, theta_2) -> np.ndarray:
     theta_sigma - theta_epsilon (Fig 5, Eq 21).
     """
     return wrap_axial(np.asarray(theta_1, dtype=float) - np.asarray(theta_2, dtype=float))
-
-
-def volumetric_strain_rate(e) -> np.ndarray:
-    """eps_v_dot = e_xx + e_yy [1/s] for a compression-positive strain rate (contraction positive)."""
-    e = as_tensor(e)
-    return e[..., 0, 0] + e[..., 1, 1]
-
-
-def shear_strain_rate(e) -> np.ndarray:
-    """eps_s_dot = sqrt((e_xx - e_yy)^2 + (2 e_xy)^2) [1/s] = 2 q(e) (NOTES: equals gammadot in simple shear).
-
-    With this measure the plastic work is W = p eps_v_dot + q eps_s_dot cos 2(theta_sigma - theta_eps)
-    (Eq 20), which is what makes Eqs (21), (22) come out with the printed factors.
-    """
-    return 2.0 * deviator_magnitude(e)
