@@ -44,8 +44,8 @@ def _cyclic(sim: ss.SimpleShear, mu: float, amplitude: float, cycles: int, rate:
     """Oedometric compression at mu, then `cycles` cycles of simple shear of amplitude `amplitude`
     (side walls 0 -> +a -> 0 -> -a -> 0 at `rate` rad/s, the top wall following), then consolidation."""
     cfg = sim.cfg
-    eng = sim.test.gas()
-    sim.test.settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
+    prep = sim.test.preparation
+    eng = prep.compact(prep.gas(), mu)
     w = eng.walls
     w.follow_yref[ss.TOP] = float(w.p0[ss.BOTTOM, 1])
     quarter = int(round(amplitude / rate / eng.dt))
@@ -57,7 +57,7 @@ def _cyclic(sim: ss.SimpleShear, mu: float, amplitude: float, cycles: int, rate:
     w.omega[:] = 0.0
     w.follow_rate[:] = 0.0
     w.vel[ss.TOP, 0] = 0.0
-    return sim.test.settle(eng, cfg.consolidation.friction, "consolidation")
+    return prep.settle(eng, cfg.consolidation.friction, "consolidation", cfg.servo.max_velocity)
 
 
 def measure(protocol: str, mu: float, seed: int, cyclic: tuple[float, int] | None = None) -> dict:

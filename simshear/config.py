@@ -103,21 +103,43 @@ class Rolling(Strict):
         return {"beta_r": self.stiffness_factor, "mur_pp": self.friction, "mur_pw": wall}
 
 
-class Material(Strict):
-    """Contact properties shared by every scene (disks of unit thickness, as in PFC2D)."""
+class ParticleContacts(Strict):
+    """The disks and their contacts: the part of `material` every scene has (disks of unit thickness,
+    as in PFC2D)."""
 
     density: Positive = Field(2700.0, description="particle density [kg/m^3]")
     kn: Positive = Field(1.0e8, description="normal stiffness [N/m per m of thickness]")
     ks: Positive = Field(6.0e7, description="tangential (shear) stiffness [N/m per m of thickness]")
     stiffness_convention: Literal["ball", "contact"] = Field(
         "ball",
-        description="'ball': kn, ks (and wall_kn, wall_ks) are per body and combine in series at a "
-        "contact as in PFC2D (two balls of 1e8 make a 5e7 N/m contact); 'contact': they are the "
-        "contact stiffnesses themselves",
+        description="'ball': kn, ks (and wall_kn, wall_ks where there are walls) are per body and combine in "
+        "series at a contact as in PFC2D (two balls of 1e8 make a 5e7 N/m contact); 'contact': they are "
+        "the contact stiffnesses themselves",
     )
+
+    def pair_stiffness(self) -> dict[str, float]:
+        """Particle-particle contact stiffnesses kn_pp, ks_pp [N/m]."""
+        if self.stiffness_convention == "contact":
+            return {"kn_pp": self.kn, "ks_pp": self.ks}
+        return {"kn_pp": _series(self.kn, self.kn), "ks_pp": _series(self.ks, self.ks)}
+
+
+def _series(a: float, b: float) -> float:
+    """Two springs in series [N/m]."""
+    return a * b / (a + b)
+
+
+class WallContacts(Strict):
+    """The walls' side of a particle-wall contact (scenes with walls)."""
+
     wall_kn: Positive = Field(1.0e8, description="wall normal stiffness [N/m]")
     wall_ks: Positive = Field(6.0e7, description="wall shear stiffness [N/m]")
     wall_friction: NonNegative = Field(0.5, description="particle-wall friction coefficient [-]")
+
+
+class Damping(Strict):
+    """Local damping and the contacts' dashpots."""
+
     local_damping: float = Field(
         0.7, ge=0.0, lt=1.0, description="PFC local (non-viscous) damping coefficient alpha in [0, 1) [-]"
     )
@@ -127,6 +149,16 @@ class Material(Strict):
     tangential_damping_ratio: float = Field(
         0.0, ge=0.0, lt=1.0, description="tangential dashpot as a fraction of critical damping [-]"
     )
+
+
+# The sections below are made of the parts above by multiple inheritance: pydantic lists the fields of
+# the bases last to first, so a dump keeps the order the configs have always been written in (a config
+# with walls: particle contacts, wall contacts, damping, rolling; the periodic cell: no wall keys).
+
+
+class Material(Damping, WallContacts, ParticleContacts):
+    """Contact properties of a scene with walls (disks of unit thickness, as in PFC2D)."""
+
     rolling: Rolling | None = Field(
         None,
         description="rolling resistance (a section: friction, stiffness_factor, wall_friction); none when omitted",
@@ -147,22 +179,25 @@ class Material(Strict):
     def contact_stiffness(self) -> dict[str, float]:
         """Contact stiffnesses [N/m] for particle-particle (pp) and particle-wall (pw) contacts."""
         if self.stiffness_convention == "contact":
-            return {"kn_pp": self.kn, "ks_pp": self.ks, "kn_pw": self.wall_kn, "ks_pw": self.wall_ks}
-
-        def series(a: float, b: float) -> float:
-            return a * b / (a + b)
-
+            return {**self.pair_stiffness(), "kn_pw": self.wall_kn, "ks_pw": self.wall_ks}
         return {
-            "kn_pp": series(self.kn, self.kn),
-            "ks_pp": series(self.ks, self.ks),
-            "kn_pw": series(self.kn, self.wall_kn),
-            "ks_pw": series(self.ks, self.wall_ks),
+            **self.pair_stiffness(),
+            "kn_pw": _series(self.kn, self.wall_kn),
+            "ks_pw": _series(self.ks, self.wall_ks),
         }
 
 
 class Numerics(Strict):
+    # 0.8 for the quasi-static specimen scenes: on the paper's dense test a factor of 0.1 is no closer
+    # to the reference than 0.8 (README "Accuracy against run time", docs/study: chaos, not the
+    # timestep, limits a 467-disk test). The engine's own default, 0.2, is for collisions (a binary
+    # impact within 0.5% of its closed form), the particles scene's `ParticlesNumerics`.
     timestep_factor: float = Field(
-        0.8, gt=0.0, le=1.0, description="timestep as a fraction of the critical estimate, in (0, 1] [-]"
+        0.8,
+        gt=0.0,
+        le=1.0,
+        description="timestep as a fraction of the critical estimate, in (0, 1] [-]; 0.8 suffices for a "
+        "quasi-static shear (a smaller one changes nothing measurable beyond the realisation scatter)",
     )
     timestep: Positive | None = Field(
         None, description="explicit timestep [s]; refused if above the stability limit; overrides the factor"
@@ -384,32 +419,72 @@ def check_specimen_geometry(sp: Specimen, walls: Walls, measurement: Measurement
         )
 
 
-class SimpleShearConfig(Strict):
-    scene: Literal["simple_shear"]
-    name: str = Field("simple_shear", description="run label (" + NAME_RULE + ")")
+def check_frame_strains(frame_strains: list[float], key: str, target: float, what: str = "") -> None:
+    """The requested frames lie within the test stage (ValueError naming the keys): every one of
+    `frame_strains` is at most `target`, the value of the config key `key`; `what` says which strain
+    they are, where it is not obvious."""
+    bad = [s for s in frame_strains if s > target]
+    if bad:
+        raise ValueError(
+            f"output.frame_strains {bad} lie beyond {key}={target}; each must be between 0 and the target{what}"
+        )
+
+
+class SceneConfig(Strict):
+    """The first keys of every scene's config: `scene`, its tag in the union `Config` (each scene's
+    model makes it a literal), and `name`, the run's label (each gives it a default)."""
+
+    scene: str
+    name: str = Field(description="run label (" + NAME_RULE + ")")
 
     _name = field_validator("name")(lambda cls, v: _plain_name(v))
+
+
+class SpecimenConfig(SceneConfig):
+    """The sections of a scene whose specimen is the paper's, between the device's four walls (simple
+    shear, biaxial), that come before its test stage: how the specimen is made and consolidated.
+
+    A scene's model is `class XConfig(SpecimenRecords, <its stage section>, SpecimenConfig)`: pydantic
+    lists the bases' fields last to first, so the sections keep the order in which configs are written
+    (scene, name, seed, specimen, walls, material, servo, consolidation, the stage, measurement,
+    output, numerics). `stage_target()` names the stage's end: (config key, value, what strain)."""
+
     seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
     specimen: Specimen = Specimen()
     walls: Walls = Walls()
     material: Material = Material()
     servo: Servo = Servo()
     consolidation: Consolidation = Consolidation()
-    shear: Shear = Shear()
+
+    def stage_target(self) -> tuple[str, float, str]:
+        raise NotImplementedError
+
+    @model_validator(mode="after")
+    def _geometry(self):
+        check_specimen_geometry(self.specimen, self.walls, self.measurement)
+        check_frame_strains(self.output.frame_strains, *self.stage_target())
+        return self
+
+
+class SpecimenRecords(Strict):
+    """The sections of a specimen scene after its test stage: the measurement circle, the output, the
+    numerics (see `SpecimenConfig`)."""
+
     measurement: Measurement = Measurement()
     output: ShearOutput = ShearOutput()
     numerics: Numerics = Numerics()
 
-    @model_validator(mode="after")
-    def _geometry(self) -> SimpleShearConfig:
-        check_specimen_geometry(self.specimen, self.walls, self.measurement)
-        bad = [s for s in self.output.frame_strains if s > self.shear.target_shear_strain]
-        if bad:
-            raise ValueError(
-                f"output.frame_strains {bad} lie beyond shear.target_shear_strain="
-                f"{self.shear.target_shear_strain}; each must be between 0 and the target"
-            )
-        return self
+
+class _ShearStage(Strict):
+    shear: Shear = Shear()
+
+
+class SimpleShearConfig(SpecimenRecords, _ShearStage, SpecimenConfig):
+    scene: Literal["simple_shear"]
+    name: str = Field("simple_shear", description="run label (" + NAME_RULE + ")")
+
+    def stage_target(self) -> tuple[str, float, str]:
+        return "shear.target_shear_strain", self.shear.target_shear_strain, ""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -452,44 +527,29 @@ class BiaxialOutput(ShearOutput):
     )
 
 
-class BiaxialConfig(Strict):
+class _CompressionStage(Strict):
+    compression: Compression = Compression()
+
+
+class BiaxialConfig(SpecimenRecords, _CompressionStage, SpecimenConfig):
     """A biaxial compression test of the paper's specimen (issue 14): prepared and consolidated as the
     simple-shear specimen, brought to an isotropic confining stress, then compressed vertically at a
     constant strain rate with the lateral walls servo-held at that stress (`simshear.scenes.biaxial`)."""
 
     scene: Literal["biaxial"]
     name: str = Field("biaxial", description="run label (" + NAME_RULE + ")")
-
-    _name = field_validator("name")(lambda cls, v: _plain_name(v))
-    seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
-    specimen: Specimen = Specimen()
-    walls: Walls = Walls()
-    material: Material = Material()
-    servo: Servo = Servo()
-    consolidation: Consolidation = Consolidation()
-    compression: Compression = Compression()
-    measurement: Measurement = Measurement()
     output: BiaxialOutput = BiaxialOutput()
-    numerics: Numerics = Numerics()
 
-    @model_validator(mode="after")
-    def _geometry(self) -> BiaxialConfig:
-        check_specimen_geometry(self.specimen, self.walls, self.measurement)
-        target = self.compression.target_axial_strain
-        bad = [s for s in self.output.frame_strains if s > target]
-        if bad:
-            raise ValueError(
-                f"output.frame_strains {bad} lie beyond compression.target_axial_strain={target}; each must "
-                "be between 0 and the target (they are axial strains)"
-            )
-        return self
+    def stage_target(self) -> tuple[str, float, str]:
+        return (
+            "compression.target_axial_strain",
+            self.compression.target_axial_strain,
+            " (they are axial strains)",
+        )
 
 
 # ---------------------------------------------------------------------------------------------
 # periodic_shear scene
-
-#: the Verlet skin the engine uses by default, as a fraction of the smallest radius (simshear.engine)
-_SKIN_FRACTION = 0.3
 
 
 class CellSpecimen(Strict):
@@ -560,32 +620,9 @@ class CellSpecimen(Strict):
         """The height of the gas the compaction starts from [m]."""
         return self.solid_area / (self.gas_area_fraction * self.width)
 
-    @property
-    def neighbour_cell(self) -> float:
-        """The neighbour search's cell, 2 r_max + skin [m]: every side of the cell needs three."""
-        return 2.0 * max(self.radii) + _SKIN_FRACTION * min(self.radii)
 
-
-class CellMaterial(Strict):
+class CellMaterial(Damping, ParticleContacts):
     """Contact properties of a periodic cell (no walls: no wall keys)."""
-
-    density: Positive = Field(2700.0, description="particle density [kg/m^3]")
-    kn: Positive = Field(1.0e8, description="normal stiffness [N/m per m of thickness]")
-    ks: Positive = Field(6.0e7, description="tangential (shear) stiffness [N/m per m of thickness]")
-    stiffness_convention: Literal["ball", "contact"] = Field(
-        "ball",
-        description="'ball': kn, ks are per body and combine in series at a contact as in PFC2D; "
-        "'contact': they are the contact stiffnesses themselves",
-    )
-    local_damping: float = Field(
-        0.7, ge=0.0, lt=1.0, description="PFC local (non-viscous) damping coefficient alpha in [0, 1) [-]"
-    )
-    normal_damping_ratio: float = Field(
-        0.0, ge=0.0, lt=1.0, description="normal dashpot as a fraction of critical damping [-]"
-    )
-    tangential_damping_ratio: float = Field(
-        0.0, ge=0.0, lt=1.0, description="tangential dashpot as a fraction of critical damping [-]"
-    )
 
     @property
     def rolling(self) -> None:
@@ -597,11 +634,11 @@ class CellMaterial(Strict):
         return {}
 
     def contact_stiffness(self) -> dict[str, float]:
-        """Contact stiffnesses [N/m] as `Material.contact_stiffness` gives them (the particle-wall ones,
-        kn_pw and ks_pw, equal the particle-particle ones: there are no walls)."""
-        f = 1.0 if self.stiffness_convention == "contact" else 0.5  # two equal balls in series
-        kn, ks = f * self.kn, f * self.ks
-        return {"kn_pp": kn, "ks_pp": ks, "kn_pw": kn, "ks_pw": ks}
+        """Contact stiffnesses [N/m] as `Material.contact_stiffness` gives them; with no walls the
+        particle-wall ones, kn_pw and ks_pw, are the particle-particle ones (the stability limit takes
+        the larger of the two)."""
+        k = self.pair_stiffness()
+        return {**k, "kn_pw": k["kn_pp"], "ks_pw": k["ks_pp"]}
 
 
 class CellServo(Strict):
@@ -633,15 +670,14 @@ class CellShear(Strict):
     )
 
 
-class PeriodicShearConfig(Strict):
+class PeriodicShearConfig(SceneConfig):
     """Simple shear of a Lees-Edwards periodic cell (issue 14): no walls; the cell's height holds the
     normal stress by servo, its images move at the shear rate; stress, strain rate and fabric are the
-    whole cell's (`simshear.scenes.periodic_shear`)."""
+    whole cell's (`simshear.scenes.periodic_shear`). That every side of the cell holds three neighbour
+    cells is checked by the scene's plan, which knows the engine's skin."""
 
     scene: Literal["periodic_shear"]
     name: str = Field("periodic_shear", description="run label (" + NAME_RULE + ")")
-
-    _name = field_validator("name")(lambda cls, v: _plain_name(v))
     seed: int = Field(1, ge=0, description="seed of the specimen generator [-]")
     specimen: CellSpecimen = CellSpecimen()
     material: CellMaterial = CellMaterial()
@@ -660,22 +696,9 @@ class PeriodicShearConfig(Strict):
                 f"specimen.void_ratio={sp.void_ratio} is below what any packing of these disks can reach "
                 f"(void ratio {e_min:.4f}, Florian's bound); allowed: above {e_min:.4f}"
             )
-        need = 3.0 * sp.neighbour_cell
-        side = min(sp.width, sp.height)
-        if side < need:
-            raise ValueError(
-                f"specimen: a cell of {sp.n_particles} disks at void ratio {sp.void_ratio} and aspect ratio "
-                f"{sp.aspect_ratio} is {sp.width:.4g} m x {sp.height:.4g} m; every side must hold three "
-                f"neighbour cells (2 r_max + skin = {sp.neighbour_cell:.4g} m), at least {need:.4g} m, so that "
-                "each pair has one nearest image (two cutoffs and a margin); raise specimen.copies or "
-                "specimen.counts, or bring specimen.aspect_ratio closer to 1"
-            )
-        bad = [s for s in self.output.frame_strains if s > self.shear.target_shear_strain]
-        if bad:
-            raise ValueError(
-                f"output.frame_strains {bad} lie beyond shear.target_shear_strain="
-                f"{self.shear.target_shear_strain}; each must be between 0 and the target"
-            )
+        check_frame_strains(
+            self.output.frame_strains, "shear.target_shear_strain", self.shear.target_shear_strain
+        )
         return self
 
 
@@ -731,11 +754,9 @@ class ParticlesOutput(Strict):
     )
 
 
-class ParticlesConfig(Strict):
+class ParticlesConfig(SceneConfig):
     scene: Literal["particles"]
     name: str = Field("particles", description="run label (" + NAME_RULE + ")")
-
-    _name = field_validator("name")(lambda cls, v: _plain_name(v))
     material: ParticlesMaterial = ParticlesMaterial()
     disks: list[Disk] = Field(min_length=1, description="the disks, listed explicitly")
     walls: list[Segment] = Field([], description="optional wall segments")

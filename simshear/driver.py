@@ -55,6 +55,22 @@ if TYPE_CHECKING:
 #: particle-steps per kernel call outside the stages (~1 s), so that a signal stops a preparation soon
 PIECE_PARTICLE_STEPS = 20_000_000
 
+#: the engine's parameter names as the user sets them in a config
+_CONFIG_TERMS = {
+    "dt_factor": "numerics.timestep_factor",
+    "overlap_limit": "numerics.max_overlap_ratio",
+    "raise kn": "raise material.kn",
+    "vmax": "servo.max_velocity",
+}
+
+
+def in_config_terms(message: str) -> str:
+    """An engine message with its parameter names replaced by the config keys that set them."""
+    for name, key in _CONFIG_TERMS.items():
+        message = message.replace(name, key)
+    return message
+
+
 ProgressFn = Callable[[dict[str, Any]], None]
 
 
@@ -407,17 +423,15 @@ class Driver:
     def resume(
         cls,
         out: Path,
+        lookup: Callable[[str], Scene],
         progress: ProgressFn | None = None,
         overrides: list[str] | None = None,
-        lookup: Callable[[str], Any] | None = None,
     ) -> Driver:
         """Reopen an interrupted or failed run at its last checkpoint (then call `continue_run`).
 
-        `overrides` may change only `numerics.*` (e.g. a smaller timestep factor after a blow-up); the
-        physics of the run stays as configured. `lookup(scene)`: the registered scene of that name
-        (default `simshear.scenes.registry.get`)."""
-        if lookup is None:
-            from simshear.scenes.registry import get as lookup
+        `lookup(scene)`: the registered scene of the run file's scene name (`simshear.scenes.registry.get`:
+        the driver runs scenes and names none). `overrides` may change only `numerics.*` (e.g. a smaller
+        timestep factor after a blow-up); the physics of the run stays as configured."""
         overrides = list(overrides or [])
         bad = [o for o in overrides if not o.startswith("numerics.")]
         if bad:
@@ -485,8 +499,6 @@ class Driver:
 
     def _failed(self, exc: Exception, resumable: bool) -> None:
         """Keep the last good checkpoint (drop what came after it) and say why the run stopped."""
-        from simshear.scenes import in_config_terms
-
         if self.writer is None:
             return
         self.writer.discard()

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from simshear.core import NumericalError
+from simshear.driver import in_config_terms
 from simshear.errors import ConfigError, SimshearError
-from simshear.scenes import in_config_terms
 
 
 @dataclass
@@ -137,7 +137,7 @@ def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -
     out = Path(out)
     with run_lock(out), _Progress(not quiet) as progress:
         try:
-            driver = Driver.resume(out, progress, overrides)
+            driver = Driver.resume(out, get, progress, overrides)
             before = dict(driver.timing)  # the timing of the run so far, restored from the checkpoint
             driver.continue_run()
         except NumericalError as exc:

@@ -17,8 +17,8 @@ from conftest import ROOT
 
 from simshear.cli import main
 from simshear.io.export import export_run, gsd_box
-from simshear.io.frames import specimen_corners
 from simshear.io.hdf5 import RunWriter, read_run
+from simshear.scenes.facts import device_cell
 
 HAS_GSD = importlib.util.find_spec("gsd") is not None
 HAS_VTK = importlib.util.find_spec("vtk") is not None
@@ -87,7 +87,7 @@ def test_gsd_holds_diameters_positions_in_the_specimen_box_and_contacts_as_bonds
             s = traj[k]
             fr = run.frame(k)
             box, centre = gsd_box(run, fr)
-            corners = specimen_corners(fr.walls, run.config.specimen.width)
+            corners = device_cell(fr.walls, run.config)
             assert s.configuration.dimensions == 2 and s.configuration.step == fr.step
             np.testing.assert_allclose(s.configuration.box, box, rtol=1e-6)
             np.testing.assert_allclose(centre, corners.mean(axis=0))

@@ -23,7 +23,8 @@ from simshear.io.hdf5 import read_checkpoint, read_run, results_digest
 from simshear.plan import plan
 from simshear.runner import resume, run_config
 from simshear.scenes import registry
-from simshear.scenes.periodic_shear import PeriodicShearTest, frame_cell
+from simshear.scenes.facts import periodic_cell
+from simshear.scenes.periodic_shear import PeriodicShearTest
 
 TINY = {
     "scene": "periodic_shear",
@@ -97,7 +98,7 @@ def test_the_cell_stress_is_the_virial_of_the_frame_contacts(tiny_cell):
         n = c["normal"]
         F = c["fn"][:, None] * n + c["ft"][:, None] * np.c_[-n[:, 1], n[:, 0]]
         l = (rad[c["i"]] + rad[c["j"]] - c["overlap"])[:, None] * n
-        corners = frame_cell(fr.walls, None)
+        corners = periodic_cell(fr.walls, None)
         area = np.ptp(corners[:, 0]) * np.ptp(corners[:, 1])
         raw = F.T @ l / area
         row = int(np.argmin(np.abs(t - fr.time)))

@@ -18,8 +18,9 @@ from simshear.analysis.boundary import boundary_stress
 from simshear.analysis.tensors import major_direction
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import read_run
-from simshear.scenes import simple_shear as ss
-from simshear.scenes.simple_shear import TOP, ShearTest, SimpleShear, contact_dict, height
+from simshear.scenes.facts import TOP, height
+from simshear.scenes.preparation import DeviceFrame, contact_dict
+from simshear.scenes.simple_shear import ShearTest, SimpleShear
 
 DENSE = str(ROOT / "configs/oda_dense.yaml")
 TINY = str(ROOT / "configs/tiny.yaml")
@@ -45,7 +46,7 @@ def _bracket(monkeypatch, relation, overrides=()):
         return _FakeEngine(relation(mu))
 
     monkeypatch.setattr(ShearTest, "consolidate_once", once)
-    monkeypatch.setattr(ss, "void_ratio", lambda eng, width: eng.e)
+    monkeypatch.setattr(DeviceFrame, "void_ratio", lambda self, eng: eng.e)
     cfg = cfgmod.load(DENSE, list(overrides))
     return SimpleShear(cfg, "unused.h5").prepare(), tried
 
@@ -150,13 +151,13 @@ def test_oedometric_preparation_starts_from_a_gas(monkeypatch):
     # growth leaves no contact network: far fewer contacts than particles
     cfg = cfgmod.load(DENSE)
     sim = SimpleShear(cfg, "unused.h5")
-    gas = sim.test.gas()
+    gas = sim.test.preparation.gas()
     assert height(gas.walls) == pytest.approx(cfg.specimen.gas_height)
     assert cfg.specimen.solid_area / (cfg.specimen.width * height(gas.walls)) == pytest.approx(0.6)
     c = contact_dict(gas)
     assert np.count_nonzero(c["j"] >= 0) < 0.5 * gas.particles.n
     # every trial starts from the same gas: a copy, not the cached state itself
-    again = sim.test.gas()
+    again = sim.test.preparation.gas()
     assert again is not gas and np.array_equal(again.particles.pos, gas.particles.pos)
 
 
@@ -165,7 +166,7 @@ def test_radius_expansion_still_meets_the_void_ratio():
     assert cfg.specimen.preparation == "radius_expansion"
     sim = SimpleShear(cfg, "unused.h5")
     eng = sim.prepare()
-    assert abs(ss.void_ratio(eng, cfg.specimen.width) - cfg.specimen.void_ratio) <= 0.01
+    assert abs(DeviceFrame(cfg).void_ratio(eng) - cfg.specimen.void_ratio) <= 0.01
     assert height(eng.walls) < cfg.walls.length
 
 
@@ -228,4 +229,4 @@ def test_deposition_settles_the_gas_then_compresses_it_without_gravity():
     k0, _ = _k0_and_fabric(cfg, eng)
     assert k0 < 0.9
     assert eng.walls.force[TOP, 1] / cfg.specimen.width == pytest.approx(130e3, rel=0.01)
-    assert 0.23 < ss.void_ratio(eng, cfg.specimen.width) < 0.30
+    assert 0.23 < DeviceFrame(cfg).void_ratio(eng) < 0.30

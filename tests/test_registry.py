@@ -23,7 +23,8 @@ from simshear.errors import Interrupted
 from simshear.io.hdf5 import read_checkpoint, read_run, results_digest
 from simshear.plan import plan
 from simshear.runner import resume, run_config
-from simshear.scenes import build_engine, registry
+from simshear.scenes import registry
+from simshear.scenes.preparation import build_engine
 from simshear.state import Particles, Walls
 
 # ---------------------------------------------------------------------------------------------
@@ -118,7 +119,7 @@ class Toy:
         disks = Particles.from_disks(
             [[0.0, 0.0], [0.0105, 0.0]], [0.005, 0.005], 2700.0, vel=[[v, 0.0], [-v, 0.0]]
         )
-        return build_engine(disks, Walls.empty(), self.cfg.material, self.cfg.numerics, 0.0)
+        return build_engine(disks, self.cfg.material, self.cfg.numerics, 0.0, walls=Walls.empty())
 
     def stages(self, eng):
         return [] if self.finished else [ToyStage(self, eng)]

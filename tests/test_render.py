@@ -17,8 +17,9 @@ from matplotlib.image import imread
 from simshear import render as rd
 from simshear.cli import main
 from simshear.errors import UsageError
-from simshear.io.frames import frame_index, measurement_circle, specimen_corners
+from simshear.io.frames import frame_index, measurement_circle
 from simshear.io.hdf5 import RunWriter, read_run
+from simshear.scenes.facts import device_cell
 
 HAS_IMAGEIO = importlib.util.find_spec("imageio") is not None
 HAS_FFMPEG = HAS_IMAGEIO and importlib.util.find_spec("imageio_ffmpeg") is not None
@@ -62,7 +63,7 @@ def test_frame_view_lines_join_centres_and_wall_contacts_end_at_their_point(tiny
     np.testing.assert_array_equal(v.segments[~pp, 1], c["point"][~pp])
     # the measurement circle sits at the centre of the specimen's parallelogram, as the scene measures it
     centre, R = measurement_circle(run, fr.walls)
-    corners = specimen_corners(fr.walls, run.config.specimen.width)
+    corners = device_cell(fr.walls, run.config)
     np.testing.assert_allclose(centre, corners.mean(axis=0))
     assert R == run.config.measurement.circle_radius
 
@@ -107,7 +108,7 @@ def test_picture_shows_every_disk_where_it_is(tiny_run, tmp_path):
     white = np.all(at_centres > 0.99, axis=1)
     assert not white.any(), f"{white.sum()} disk centres drawn on white background"
     # a pixel in the margin left of the bottom-left corner of the specimen stays background
-    corner = specimen_corners(v.walls, run.config.specimen.width)[0]
+    corner = device_cell(v.walls, run.config)[0]
     px = pic.ax.transData.transform([corner[0] - 0.01, corner[1] + 0.01])
     assert np.all(img[int(img.shape[0] - px[1]), int(px[0])] > 0.99)
 

@@ -9,8 +9,9 @@ run file and reads the answer, a frozen :class:`AnalysisSpec`. For example
 - the particles scene (``simshear.scenes.particles``): free disks and the user's walls, no shear, no
   circle: only its observables, as series.csv, and a short summary.
 
-The facts come from the scene registry (``simshear.scenes.registry``: each scene's ``AnalysisFacts``);
-this module turns them into what the analysis code reads.
+The facts come from the scene registry (``simshear.scenes.registry.facts``: each scene's
+``AnalysisFacts``, plain data that imports no scene program, engine or numba); this module turns them
+into what the analysis code reads.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 from functools import cache
 
 from simshear.errors import RunFileError
+from simshear.scenes import registry
 
 __all__ = ["FIGURES", "AnalysisSpec", "Walls", "analysis_spec", "known_scenes"]
 
@@ -91,8 +93,6 @@ _OBSERVABLE_SECTIONS = ("status", "observables", "energy_balance")
 
 def known_scenes() -> tuple[str, ...]:
     """The scenes :func:`analysis_spec` knows (those of the scene registry)."""
-    from simshear.scenes import registry
-
     return tuple(registry.names())
 
 
@@ -107,9 +107,7 @@ def analysis_spec(scene: str) -> AnalysisSpec:
 
 @cache
 def _spec(scene: str) -> AnalysisSpec:
-    from simshear.scenes import registry
-
-    facts = registry.get(scene).analysis
+    facts = registry.facts(scene)
     index = {w.name: w.index for w in facts.walls}
     walls = None
     if {"bottom", "left", "right", "top"} <= set(index):

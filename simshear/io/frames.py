@@ -3,21 +3,23 @@
 A frame is one snapshot of the particles, the contact list and the walls (``/particles/all/...``,
 ``/simshear/contacts``, ``/simshear/walls``; see :mod:`simshear.io.hdf5`). The functions here turn a
 user's ``--frame K`` or ``--strain G`` into a frame index with one-line errors, and give the specimen's
-parallelogram (the simple-shear frame bounded by its four walls), which the pictures use to place the
-measurement circle and the GSD export uses as the simulation box.
+cell as the run's scene defines it (e.g. the simple-shear frame bounded by its four walls), which the
+pictures use to place the measurement circle and the GSD export uses as the simulation box. The
+scene's facts come from :func:`simshear.scenes.registry.facts` (plain data: no scene program, engine or
+numba is imported).
 """
 
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import numpy as np
 
 from simshear.errors import RunFileError, UsageError
 from simshear.io.hdf5 import Run
+from simshear.scenes.registry import facts
 
-__all__ = ["frame_index", "measurement_circle", "require_frames", "specimen_cell", "specimen_corners"]
+__all__ = ["frame_index", "measurement_circle", "require_frames", "specimen_cell"]
 
 
 def require_frames(run: Run) -> int:
@@ -66,26 +68,11 @@ def frame_index(run: Run, frame: int | None = None, strain: float | None = None)
     return int(idx[np.argmin(np.abs(g - strain))])
 
 
-def specimen_corners(endpoints: np.ndarray, width: float) -> np.ndarray:
-    """The simple-shear specimen's parallelogram (4, 2) [m], counterclockwise from bottom-left, from a
-    frame's wall end points (W, 2, 2) [m] (walls 0 bottom, 1 left, 2 right, 3 top) and the frame's inner
-    width [m]. The scene's own :func:`simshear.scenes.simple_shear.specimen_corners` does it, from the
-    same two arrays of end points that a stored frame holds."""
-    from simshear.scenes.simple_shear import specimen_corners as corners
-
-    e = np.asarray(endpoints, dtype=np.float64)
-    if e.ndim != 3 or e.shape[0] < 4 or e.shape[1:] != (2, 2):
-        raise ValueError(f"endpoints: expected (W >= 4, 2, 2) of a simple-shear frame, got {e.shape}")
-    return corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]), float(width))
-
-
 def specimen_cell(run: Run, endpoints: np.ndarray, config=None) -> np.ndarray | None:
     """The specimen's cell (4, 2) [m] in a frame of `run` (wall end points (W, 2, 2) [m]), as the run's
-    scene defines it (`simshear.scenes.registry.AnalysisFacts.cell`); None for a scene without one.
+    scene defines it (`simshear.scenes.facts.AnalysisFacts.cell`); None for a scene without one.
     ``config``: ``run.config`` if already parsed."""
-    from simshear.scenes import registry
-
-    cell = registry.get(run.scene).analysis.cell
+    cell = facts(run.scene).cell
     if cell is None:
         return None
     return cell(endpoints, run.config if config is None else config)
@@ -95,9 +82,7 @@ def measurement_circle(run: Run, endpoints: np.ndarray, config=None) -> tuple[np
     """(centre (2,) [m], radius [m]) of the measurement circle in a frame: at the centre of the
     specimen's cell, as the scene measures it; None for scenes without a circle. ``config``:
     ``run.config`` if already parsed (parsing it costs milliseconds, a movie asks once per frame)."""
-    from simshear.scenes import registry
-
-    if not registry.get(run.scene).analysis.circle:
+    if not facts(run.scene).circle:
         return None
     cfg = run.config if config is None else config
     cell = specimen_cell(run, endpoints, cfg)

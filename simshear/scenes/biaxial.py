@@ -11,10 +11,11 @@ compression), 3 top (moves down at a constant speed). Every wall is `walls.lengt
 
 Stages:
 
-1. preparation and consolidation, never resumed: exactly the simple-shear specimen, by the public
-   preparation of `simshear.scenes.simple_shear.ShearTest` (`specimen.preparation`: oedometric,
-   deposition or radius_expansion, with the friction bracketing that meets `specimen.void_ratio`; its
-   consolidation by the top-wall servo at `consolidation.normal_stress`). Then the specimen is brought
+1. preparation and consolidation, never resumed: exactly the simple-shear specimen, by the same
+   trials of the preparation toolkit in the device's frame (`simshear.scenes.simple_shear.
+   consolidate_device_trial`; `specimen.preparation`: oedometric, deposition or radius_expansion, with
+   the friction bracketing that meets `specimen.void_ratio`; its consolidation by the top-wall servo at
+   `consolidation.normal_stress`). Then the specimen is brought
    to the isotropic confining stress: the top wall and both lateral walls on their servos at
    `compression.confining_stress` (the target force of each wall is the stress times the length of the
    specimen's side it bears on, updated between chunks of steps), at `consolidation.friction`, until
@@ -45,30 +46,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from simshear import measure
 from simshear.config import BiaxialConfig
-from simshear.driver import AnyOf, At, Driver, Operation, Periodic
+from simshear.driver import Driver
 from simshear.engine import Engine
-from simshear.errors import ConfigError
-from simshear.scenes import ProgramMixin, SceneStateMixin, check_energy_growth, overlap_warning, start_rolling
-from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
-from simshear.scenes.simple_shear import (
-    BOTTOM,
-    LEFT,
-    PLACEMENT_COST_S,
-    RIGHT,
-    SPECIMEN_FIGURES,
-    TOP,
-    ShearTest,
-    contact_dict,
-    specimen_observables,
-    unbalanced_ratio,
-)
+from simshear.scenes import facts
+from simshear.scenes.facts import BOTTOM, LEFT, RIGHT, TOP, height, rectangle_corners
+from simshear.scenes.facts import lateral_width as width
+from simshear.scenes.preparation import PLACEMENT_COST_S, DeviceFrame, Preparation, start_rolling
+from simshear.scenes.program import SPECIMEN_KEYS, ProgramMixin, SceneStateMixin, StrainStage, strain_outputs
+from simshear.scenes.registry import Scene, ScenePlan
+from simshear.scenes.simple_shear import consolidate_device_trial, specimen_observables
 
 __all__ = ["SCENE", "BiaxialState", "BiaxialTest", "CompressionStage", "observe", "plan"]
 
@@ -77,30 +69,7 @@ _OUTWARD = {LEFT: (-1.0, 0.0), RIGHT: (1.0, 0.0), TOP: (0.0, 1.0)}
 
 
 # ---------------------------------------------------------------------------------------------
-# Geometry and state
-
-
-def height(walls) -> float:
-    """Distance between the bottom and top walls [m]."""
-    return float(walls.p0[TOP, 1] - walls.p0[BOTTOM, 1])
-
-
-def width(walls) -> float:
-    """Distance between the lateral walls [m] (they stay vertical)."""
-    return float(walls.p0[RIGHT, 0] - walls.p0[LEFT, 0])
-
-
-def corners(walls) -> np.ndarray:
-    """The rectangle bounded by the four walls, (4, 2) [m], counterclockwise from bottom-left."""
-    x0, x1 = float(walls.p0[LEFT, 0]), float(walls.p0[RIGHT, 0])
-    y0, y1 = float(walls.p0[BOTTOM, 1]), float(walls.p0[TOP, 1])
-    return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-
-
-def frame_cell(endpoints: np.ndarray, cfg) -> np.ndarray:  # noqa: ARG001 (the walls say it all)
-    """`corners` of a stored frame, from its wall end points (W, 2, 2) [m]."""
-    e = np.asarray(endpoints, dtype=np.float64)
-    return corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]))
+# State
 
 
 @dataclass
@@ -108,7 +77,7 @@ class BiaxialState(SceneStateMixin):
     """The scene's own checkpointed values (plain scalars)."""
 
     stage: str = "preparation"  # preparation | compression | done
-    trial: int = 0  # preparation trials used
+    trial: int = 0  # the preparation trial that met the void ratio (0-based)
     mu_prep: float = 0.0  # the preparation friction that met the void ratio
     consolidation_void_ratio: float = math.nan  # after the one-dimensional consolidation
     isotropic_void_ratio: float = math.nan  # after the isotropic consolidation (start of compression)
@@ -166,7 +135,7 @@ def observe(eng: Engine, cfg: BiaxialConfig, st: BiaxialState) -> dict[str, Any]
         "top_normal_stress": float(w.force[TOP, 1]) / b,
         "top_shear_stress": -float(w.force[TOP, 0]) / b,
         "boundary_strain_rate": boundary_strain_rate(w),
-        **specimen_observables(eng, corners(w), b * h, cfg.measurement.circle_radius),
+        **specimen_observables(eng, rectangle_corners(w), b * h, cfg.measurement.circle_radius),
     }
 
 
@@ -184,10 +153,10 @@ def boundary_strain_rate(walls) -> np.ndarray:
 
 
 class BiaxialTest(ProgramMixin):
-    """The biaxial test's program (`simshear.driver.Program`): the simple-shear preparation and
-    consolidation (`ShearTest.prepare`, whose steps read only the config's seed, specimen, walls,
-    material, servo, consolidation and numerics, which a `BiaxialConfig` has alike), the isotropic
-    consolidation (`consolidate_isotropic`), then the compression stage (`CompressionStage`)."""
+    """The biaxial test's program (`simshear.driver.Program`): the simple-shear specimen's preparation
+    and consolidation (the toolkit's `Preparation` in the device's frame, `consolidate_device_trial`
+    for each trial), the isotropic consolidation (`consolidate_isotropic`), then the compression stage
+    (`CompressionStage`)."""
 
     timing_keys = ("prepare_s", "compression_s")
     preparation_key = "prepare_s"
@@ -197,6 +166,7 @@ class BiaxialTest(ProgramMixin):
         self.cfg = cfg
         self.st = BiaxialState()
         self.driver: Driver | None = None
+        self.preparation = Preparation(self, DeviceFrame(cfg))
 
     # -- what the driver asks (and `ProgramMixin`) ----------------------------------------------
     def stages(self, eng: Engine) -> list[CompressionStage]:  # noqa: ARG002
@@ -221,49 +191,42 @@ class BiaxialTest(ProgramMixin):
         """The simple-shear specimen (its preparation and one-dimensional consolidation), then the
         isotropic consolidation at `compression.confining_stress`."""
         self.driver = driver
-        shear = ShearTest(self.cfg)  # type: ignore[arg-type]  # reads only the sections both configs share
-        eng = shear.prepare(driver)
-        self.st.trial = shear.st.trial + 1
-        self.st.mu_prep = shear.st.mu_prep
-        self.st.consolidation_void_ratio = shear.st.consolidation_void_ratio
+        prep = self.preparation
+        grows = self.cfg.specimen.preparation == "radius_expansion"
+        eng, e = prep.bracket(lambda mu: consolidate_device_trial(prep, mu), grows_in_target=grows)
+        self.st.consolidation_void_ratio = e
         self.consolidate_isotropic(eng)
         self.st.isotropic_void_ratio = measure.void_ratio_polygon(
-            eng.particles.pos, eng.particles.radius, corners(eng.walls)
+            eng.particles.pos, eng.particles.radius, rectangle_corners(eng.walls)
         ).e
         return eng
 
     def consolidate_isotropic(self, eng: Engine) -> Engine:
         """Top and lateral walls on their servos at the confining stress, friction
         `consolidation.friction`, until each wall's stress is within `stress_tolerance` of it and the
-        unbalanced force ratio below its bound for three checks in a row (every 2 ms of simulated time)."""
+        unbalanced force ratio below its bound for three checks in a row (every 2 ms of simulated time;
+        the servos' target forces follow the sides' lengths before every check)."""
         cfg = self.cfg
         con = cfg.consolidation
         target = cfg.compression.confining_stress
         eng.mu_pp = con.friction
         for k, direction in _OUTWARD.items():
             eng.walls.set_servo(k, direction, 0.0, gain=cfg.servo.gain, vmax=cfg.servo.max_velocity)
-        chunk = max(50, int(0.002 / eng.dt))
-        t_end = eng.time + con.max_time
-        settled = 0
-        while settled < 3:
-            set_servo_targets(eng, target, (LEFT, RIGHT, TOP))
-            self.driver.advance(eng, chunk)
+
+        def error() -> tuple[float, float]:
             s = wall_stresses(eng)
-            err = max(abs(s["axial_stress"] - target), abs(s["lateral_stress"] - target)) / target
-            ubf = unbalanced_ratio(eng, contact_dict(eng))
-            self.driver.progress(
-                {"stage": "isotropic consolidation", "stress": s["lateral_stress"], "ubf": ubf}
-            )
-            ok = err < con.stress_tolerance and ubf < con.unbalanced_force_ratio
-            settled = settled + 1 if ok else 0
-            if settled < 3 and eng.time > t_end:
-                raise ConfigError(
-                    f"the isotropic consolidation at compression.confining_stress={target:g} Pa did not settle "
-                    f"within consolidation.max_time={con.max_time} s (stress error {err:.3%}, unbalanced force "
-                    f"ratio {ubf:.2e}); raise max_time or loosen consolidation.stress_tolerance / "
-                    "unbalanced_force_ratio"
-                )
-        return eng
+            return s["lateral_stress"], max(
+                abs(s["axial_stress"] - target), abs(s["lateral_stress"] - target)
+            ) / target
+
+        return self.preparation.until_settled(
+            eng,
+            "isotropic consolidation",
+            error,
+            f"the isotropic consolidation at compression.confining_stress={target:g} Pa",
+            con.friction,
+            before_chunk=lambda: set_servo_targets(eng, target, (LEFT, RIGHT, TOP)),
+        )
 
     # -- stage 2 -------------------------------------------------------------------------------
     def start_compression(self, eng: Engine) -> None:
@@ -292,43 +255,28 @@ class BiaxialTest(ProgramMixin):
         w = eng.walls
         return (st.h0 - height(w)) / st.h0, (st.w0 - width(w)) / st.w0
 
-    def check_record(self, eng: Engine, row: dict[str, Any]) -> None:
-        """Health checks at every record: energy growing without a source, and a warning (once) for
-        overlaps beyond `numerics.overlap_warning_ratio`."""
-        check_energy_growth(eng.step, row, self.st.elastic0)
-        warn_at = self.cfg.numerics.overlap_warning_ratio
-        if row["max_overlap_ratio"] > warn_at and not self.st.overlap_warned:
-            self.st.overlap_warned = True
-            where = f"eps_1 = {self.st.axial_strain:.4f}"
-            self.st.warn(overlap_warning(row["max_overlap_ratio"], warn_at, where))
 
-
-class CompressionStage:
+class CompressionStage(StrainStage):
     """Stage 2 (`simshear.driver.Stage`), on the clock of the axial strain eps_1: records every
     `output.series_interval`, frames every `output.frame_interval` and at `output.frame_strains`, to
-    `compression.target_axial_strain`."""
+    `compression.target_axial_strain` (`simshear.scenes.program.StrainStage`; a frame's `shear_strain`
+    is eps_1 - eps_3)."""
 
     name = "compression"
     timing_key = "compression_s"
-    tolerance = 1e-9
-    checkpoint_at_begin = True  # the start of the compression is the run file's first data
+    frame_format = "eps_a={:g}"
 
     def __init__(self, test: BiaxialTest):
-        out = test.cfg.output
-        self.test = test
-        self.end = test.cfg.compression.target_axial_strain
-        self.requested = At(out.frame_strains, fmt="eps_a={:g}")
-        self.regular = Periodic(out.frame_interval, start=0.0)
-        self.operations = [
-            Operation("record", Periodic(out.series_interval, start=0.0), self._record),
-            Operation("frame", AnyOf(self.requested, self.regular), self._frame),
-        ]
+        super().__init__(test, test.cfg.compression.target_axial_strain)
 
-    def begin(self, driver: Driver, eng: Engine) -> None:
+    def start(self, eng: Engine) -> None:
         self.test.start_compression(eng)
-        at_zero = self.requested.mark_done(0.0)
-        driver.write_frame(eng, "eps_a=0" if at_zero else "start of compression", shear_strain=0.0)
-        self.regular.next = self.test.cfg.output.frame_interval
+
+    def frame_strain(self) -> float:
+        return self.test.st.deviatoric_strain
+
+    def where(self) -> str:
+        return f"eps_1 = {self.test.st.axial_strain:.4f}"
 
     def clock(self, eng: Engine) -> float:
         st = self.test.st
@@ -346,19 +294,6 @@ class CompressionStage:
 
     def observe(self, eng: Engine) -> dict[str, Any]:
         return observe(eng, self.test.cfg, self.test.st)
-
-    def check(self, eng: Engine, row: dict[str, Any]) -> None:
-        self.test.check_record(eng, row)
-
-    def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self.test.driver.write_row(eng, row)
-        self.test.st.records += 1
-
-    def _frame(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self.test.driver.write_frame(eng, ",".join(labels), shear_strain=self.test.st.deviatoric_strain)
-
-    def finish(self) -> None:
-        self.test.st.stage = "done"
 
     def progress(self, eng: Engine, row: dict[str, Any]) -> dict[str, Any]:
         st = self.test.st
@@ -381,7 +316,7 @@ def plan(cfg: BiaxialConfig) -> ScenePlan:
     consolidation may each run to consolidation.max_time; the compression lasts target / rate)."""
     sp = cfg.specimen
     cp = cfg.compression
-    out = cfg.output
+    records, frames = strain_outputs(cp.target_axial_strain, cfg.output)
     return ScenePlan(
         radius=np.asarray(sp.radii, dtype=np.float64),
         mass_radii=list(sp.radii),
@@ -395,15 +330,9 @@ def plan(cfg: BiaxialConfig) -> ScenePlan:
             {"name": "isotropic consolidation", "time_s": cfg.consolidation.max_time, "bound": "at most"},
             {"name": "compression", "time_s": cp.target_axial_strain / cp.axial_strain_rate, "bound": ""},
         ],
-        records=math.floor(cp.target_axial_strain / out.series_interval + 1e-9) + 1,
-        frames=math.floor(cp.target_axial_strain / out.frame_interval + 1e-9)
-        + 1
-        + len(set(out.frame_strains)),
-        keys={
-            "records": "output.series_interval",
-            "frames": "output.frame_interval",
-            "particles": "specimen.counts",
-        },
+        records=records,
+        frames=frames,
+        keys=dict(SPECIMEN_KEYS),
         notes=[
             f"specimen height for e = {sp.void_ratio}: {sp.height:.5g} m",
             f"top wall speed {cp.axial_strain_rate * sp.height:.4g} m/s (axial_strain_rate x height)",
@@ -428,15 +357,7 @@ SCENE = Scene(
     config=BiaxialConfig,
     program=BiaxialTest,
     plan=plan,
-    analysis=AnalysisFacts(
-        walls=(Wall(BOTTOM, "bottom"), Wall(LEFT, "left"), Wall(RIGHT, "right"), Wall(TOP, "top")),
-        circle=True,
-        shear=True,
-        # the rose diagrams and pictures apply too (frames at the requested strains); figures of the
-        # shear device alone (none so far) would be left out
-        figures=SPECIMEN_FIGURES,
-        cell=frame_cell,
-    ),
+    analysis=facts.SHIPPED["biaxial"],
     first_stage="the compression stage",
     summary=_summary,
 )

@@ -23,8 +23,9 @@ from simshear import measure
 from simshear.config import ParticlesConfig
 from simshear.driver import AnyOf, At, Driver, Operation, Periodic
 from simshear.engine import Engine
-from simshear.scenes import build_engine
-from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan
+from simshear.scenes import facts
+from simshear.scenes.preparation import build_engine
+from simshear.scenes.registry import Scene, ScenePlan
 from simshear.state import Particles, Walls
 
 
@@ -50,7 +51,7 @@ def build(cfg: ParticlesConfig) -> Engine:
     else:
         walls = Walls.empty()
     return build_engine(
-        particles, walls, cfg.material, cfg.numerics, cfg.material.friction, gravity=cfg.gravity
+        particles, cfg.material, cfg.numerics, cfg.material.friction, walls=walls, gravity=cfg.gravity
     )
 
 
@@ -236,6 +237,6 @@ SCENE = Scene(
     config=ParticlesConfig,
     program=ParticlesRun,
     plan=plan,
-    analysis=AnalysisFacts(),  # the walls are the user's; no circle, no shear: series.csv only
+    analysis=facts.SHIPPED["particles"],
     first_stage="the run",
 )

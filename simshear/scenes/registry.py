@@ -5,8 +5,10 @@ one module in `simshear/scenes/` that defines `SCENE = Scene(...)`: how a run of
 staged (its *program*, driven by `simshear.driver.Driver`), what a config of it will do (`plan`, for
 `simshear validate` and the budget checks), and what its analysis may use (`AnalysisFacts`: its walls
 with their indices and names, whether it has a measurement circle, which figures apply). The runner,
-the planner, the study and the command line's `run` and `run --resume` look a scene up here by its
-name (`get`, `for_config`); none of them names a scene.
+the planner, the sweep (and the study on it) and the command line's `run` and `run --resume` look a
+scene up here by its name (`get`, `for_config`); none of them names a scene. The analysis, the
+pictures and the exports ask `facts(name)`, which answers from `simshear.scenes.facts` without
+importing any scene module (nor the engine, nor numba).
 
 Adding a scene (e.g. a biaxial test between four walls with servo-controlled lateral walls, or a
 Lees-Edwards periodic shear cell), step by step:
@@ -17,25 +19,31 @@ Lees-Edwards periodic shear cell), step by step:
    `Config` (the list of scene names and the error messages follow from the union).
 2. Its module, `simshear/scenes/biaxial.py` (found here by its `SCENE`, nothing to import or list):
    - a program class (`simshear.driver.Program`): `prepare(driver)` builds the engine (with
-     `simshear.scenes.build_engine`) and runs what is never resumed (specimen generation,
-     consolidation), advancing through `driver.advance`; `stages(eng)` returns the resumable stages
+     `simshear.scenes.preparation.build_engine`; a specimen scene uses the preparation toolkit of
+     `simshear.scenes.preparation`: placement, growth, compaction, settling, friction bracketing)
+     and runs what is never resumed (specimen generation, consolidation), advancing through
+     `driver.advance`; `stages(eng)` returns the resumable stages
      still to run; `state_tree()` / `load_state(tree)` hold its own checkpointed values (plain scalars
      and arrays); `status()` its attributes of `/simshear/status`; `warn(text)` and `warnings`;
      `finished`; `timing_keys` and `preparation_key` (its entries of the run's timing);
-     (`simshear.scenes.ProgramMixin` gives the state's part of this, over a `SceneStateMixin` dataclass);
+     (`simshear.scenes.program.ProgramMixin` gives the state's part of this, over a `SceneStateMixin`
+     dataclass);
      `numerics_changed()` (a resume with `--set numerics.*`);
    - each stage (`simshear.driver.Stage`): a clock (strain, steps or time) and its end, how to step
      toward a goal on it, `observe` (one record, SI units; region measurements from
      `simshear.measure`), `check` (health checks), and its operations: the driver's triggers
-     (`Periodic`, `At`, `AnyOf`) with actions such as `driver.write_row` and `driver.write_frame`;
+     (`Periodic`, `At`, `AnyOf`) with actions such as `driver.write_row` and `driver.write_frame`
+     (`simshear.scenes.program.StrainStage` is such a stage on a strain clock, with its records and
+     frames);
    - change the engine only through its public calls (`simshear.engine`, "what scenes may change":
      walls by `translate_wall` or their velocity and servo arrays, radii by `set_radii`, the energy
      budget by `reset_energy`); import nothing from `simshear.analysis`;
    - `plan(cfg) -> ScenePlan` (particles, radii, stages with their simulated time and steps, records
      and frames at most, the config keys that set them);
    - `SCENE = Scene(name="biaxial", config=BiaxialConfig, program=BiaxialTest, plan=plan,
-     analysis=AnalysisFacts(walls=(Wall(0, "bottom"), Wall(1, "left"), Wall(2, "right"), Wall(3, "top")),
-     circle=True, figures=(...)), first_stage="the compression stage")`.
+     analysis=facts.SHIPPED["biaxial"], first_stage="the compression stage")`, its facts a row of
+     `simshear.scenes.facts.SHIPPED` (`AnalysisFacts(walls=(Wall(0, "bottom"), ...), circle=True,
+     figures=(...))`), so that the analysis knows them without importing the scene.
 3. Its tests, `tests/test_biaxial.py`: a tiny seeded config run end to end (`simshear.runner.run_config`),
    a record's physics against a closed form or a conservation law, and an interrupted run resumed
    (`Driver.request_stop`, then `runner.resume`) bit for bit equal to an uninterrupted one
@@ -43,6 +51,7 @@ Lees-Edwards periodic shear cell), step by step:
 
 Nothing else changes: `simshear run`, `run --resume`, `validate`, the sweep and the analysis's scene
 knowledge (`simshear.analysis.spec.analysis_spec(scene)`, from `AnalysisFacts`) find the scene here.
+(A scene defined outside simshear, registered with `register`, brings its facts in its `Scene`.)
 """
 
 from __future__ import annotations
@@ -55,55 +64,22 @@ from typing import Any
 
 import numpy as np
 
+from simshear.config import loads
 from simshear.errors import RunFileError
+from simshear.scenes.facts import SHIPPED, AnalysisFacts, Wall
 
 __all__ = [
     "AnalysisFacts",
     "Scene",
     "ScenePlan",
     "Wall",
+    "facts",
     "for_config",
     "get",
     "names",
     "register",
     "unregister",
 ]
-
-
-@dataclass(frozen=True)
-class Wall:
-    """A wall of a scene: its row in the run file's wall arrays (`wall_force` (T, W, 2), the frames'
-    endpoints (F, W, 2, 2)) and its name."""
-
-    index: int
-    name: str
-
-
-@dataclass(frozen=True)
-class AnalysisFacts:
-    """What the analysis of a run of the scene may use (plain data; the analysis reads it through
-    `simshear.analysis.spec.analysis_spec`).
-
-    walls: the scene's own walls, named (empty when the walls are the user's, as in `particles`);
-    circle: a measurement circle exists (`measurement.circle_radius` [m] at the specimen's centre);
-    shear: the run records a shear test's series (shear strain, stress, strain rate, fabric) that the
-    paper's analysis (q/p, fabric, dilatancy) needs; figures: the stems of the figures that apply;
-    cell: the specimen's cell in a frame, `cell(endpoints (W, 2, 2) [m], config) -> (4, 2) [m]` corners
-    counterclockwise from bottom-left (the measurement circle sits at its centre; exports use it as the
-    box), or None (pictures and exports then use the bounding box of disks and walls)."""
-
-    walls: tuple[Wall, ...] = ()
-    circle: bool = False
-    shear: bool = False
-    figures: tuple[str, ...] = ()
-    cell: Callable[[np.ndarray, Any], np.ndarray] | None = None
-
-    def wall(self, name: str) -> int:
-        """The index of the wall `name`; KeyError naming the walls there are."""
-        for w in self.walls:
-            if w.name == name:
-                return w.index
-        raise KeyError(f"no wall {name!r}; walls: {', '.join(w.name for w in self.walls) or 'none'}")
 
 
 @dataclass
@@ -137,12 +113,6 @@ def _stored_triggers(tree: dict[str, Any]) -> dict[str, Any]:
     return tree.get("triggers", {})
 
 
-def _loads(text: str, overrides: list[str]) -> Any:
-    from simshear.config import loads
-
-    return loads(text, overrides)
-
-
 @dataclass(frozen=True)
 class Scene:
     """A registered scene (module docstring). `program(cfg)`: a fresh program for a validated config;
@@ -158,7 +128,7 @@ class Scene:
     plan: Callable[[Any], ScenePlan]
     analysis: AnalysisFacts = AnalysisFacts()
     first_stage: str = "the first stage"
-    loads: Callable[[str, list[str]], Any] = _loads
+    loads: Callable[[str, list[str]], Any] = loads
     triggers: Callable[[dict[str, Any]], dict[str, Any]] = _stored_triggers
     summary: Callable[[Any], tuple[dict[str, str], list[str]]] | None = None
     study: bool = False
@@ -166,6 +136,8 @@ class Scene:
 
 _SCENES: dict[str, Scene] = {}
 _found = False
+#: the modules of `simshear.scenes` that define no scene (the toolkit and what they share)
+_NOT_SCENES = ("registry", "facts", "preparation", "program")
 
 
 def register(scene: Scene) -> Scene:
@@ -187,10 +159,9 @@ def _discover() -> None:
     global _found
     if _found:
         return
-    import simshear.scenes as package
-
+    package = importlib.import_module(__package__)
     for info in pkgutil.iter_modules(package.__path__):
-        if info.name == "registry":
+        if info.name in _NOT_SCENES:
             continue
         module = importlib.import_module(f"{package.__name__}.{info.name}")
         scene = getattr(module, "SCENE", None)
@@ -219,3 +190,14 @@ def get(name: str) -> Scene:
 def for_config(cfg: Any) -> Scene:
     """The scene of a validated config (its `scene` key)."""
     return get(cfg.scene)
+
+
+def facts(name: str) -> AnalysisFacts:
+    """The `AnalysisFacts` of the scene `name`, without importing a scene module where it can: a scene
+    registered already, or a shipped one (`simshear.scenes.facts.SHIPPED`); else every scene module is
+    searched (`get`), which raises RunFileError naming the known scenes for a name none defines."""
+    if name in _SCENES:
+        return _SCENES[name].analysis
+    if name in SHIPPED:
+        return SHIPPED[name]
+    return get(name).analysis

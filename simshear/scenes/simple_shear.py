@@ -24,7 +24,8 @@ documented in `simshear.engine`; what happens between the chunks of the shear, i
    consolidation stress until the stress is within `stress_tolerance` of the target and the mean
    unbalanced force ratio is below `unbalanced_force_ratio` (three checks in a row). The void ratio
    reached grows with mu_p (friction jams the packing earlier, looser), so the stage is repeated with
-   mu_p found by bracketing and secant until |e - target| <= `void_ratio_tolerance`.
+   mu_p found by bracketing and secant until |e - target| <= `void_ratio_tolerance`. Every step is
+   the preparation toolkit's (`simshear.scenes.preparation`), in the device's frame.
 2. shear. Friction switched to the shearing value; side walls rotate at -side_wall_rate (clockwise:
    their tops move in +x); the top wall keeps the normal stress by servo control and moves in +x
    either at `top_velocity` ("configured") or at side_wall_rate x current height ("follow_side_walls",
@@ -51,90 +52,55 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from simshear import measure
-from simshear.config import SimpleShearConfig, densest_void_ratio
-from simshear.core import OVERLAP, NumericalError
-from simshear.driver import AnyOf, At, Driver, Operation, Periodic, ProgressFn
+from simshear.config import SimpleShearConfig
+from simshear.driver import Driver, ProgressFn
 from simshear.engine import Engine
-from simshear.errors import ConfigError
-from simshear.io.hdf5 import CONTACT_FIELDS
-from simshear.scenes import (
+from simshear.scenes import facts
+from simshear.scenes.facts import BOTTOM, LEFT, RIGHT, TOP, height, side_angle, specimen_corners
+from simshear.scenes.preparation import (
+    PLACEMENT_COST_S,
+    DeviceFrame,
+    Preparation,
+    contact_dict,
+    max_overlap_ratio,
+    start_rolling,
+    unbalanced_ratio,
+)
+from simshear.scenes.program import (
+    SPECIMEN_KEYS,
     ProgramMixin,
     SceneStateMixin,
-    build_engine,
-    check_energy_growth,
-    overlap_warning,
-    start_rolling,
+    StrainStage,
+    shear_status,
+    shear_summary,
+    strain_outputs,
+    stress_ratio,
 )
-from simshear.scenes.registry import AnalysisFacts, Scene, ScenePlan, Wall
-from simshear.specimen import mix_radii, place_disks
-from simshear.state import Particles, Walls
+from simshear.scenes.registry import Scene, ScenePlan, get
+from simshear.state import Walls
 
-BOTTOM, LEFT, RIGHT, TOP = 0, 1, 2, 3
-INITIAL_SCALE = 0.6  # radii at placement, as a fraction of their final size (area fraction ~0.3)
-GRAVITY = 9.81  # m/s^2, of the 'deposition' preparation only
-#: cost of placing one disk at random [s] (measured 25 us, pure Python, once per preparation trial)
-PLACEMENT_COST_S = 25e-6
-
-
-# ---------------------------------------------------------------------------------------------
-# Geometry
-
-
-def device_walls(width: float, length: float, height: float) -> Walls:
-    """The four walls of the device around a width x height specimen with its bottom-left corner at 0."""
-    over = 0.5 * (length - width)
-    p0 = np.array([[-over, 0.0], [0.0, 0.0], [width, 0.0], [-over, height]])
-    p1 = np.array([[width + over, 0.0], [0.0, length], [width, length], [width + over, height]])
-    pivot = np.array([[0.5 * width, 0.0], [0.0, 0.0], [width, 0.0], [0.5 * width, height]])
-    return Walls.from_segments(p0, p1, pivot=pivot)
-
-
-def height(walls: Walls) -> float:
-    """Specimen height: distance between the bottom and top walls [m]."""
-    return float(walls.p0[TOP, 1] - walls.p0[BOTTOM, 1])
-
-
-def side_angle(walls: Walls) -> float:
-    """Rotation of the left side wall from the vertical, positive when its top has moved in +x [rad]."""
-    d = walls.p1[LEFT] - walls.p0[LEFT]
-    return math.atan2(d[0], d[1])
-
-
-def specimen_corners(walls: Walls, width: float) -> np.ndarray:
-    """The parallelogram bounded by the four walls, (4, 2) [m], counterclockwise from bottom-left."""
-    h = height(walls)
-    t = math.tan(side_angle(walls))
-    x0 = walls.p0[LEFT, 0]
-    return np.array([[x0, 0.0], [x0 + width, 0.0], [x0 + width + h * t, h], [x0 + h * t, h]])
-
-
-#: the analysis's figures of a specimen between four walls with a measurement circle (simple shear and
-#: biaxial): `AnalysisFacts.figures`
-SPECIMEN_FIGURES = (
-    "fig04_stress_strain",
-    "fig05_principal_directions",
-    "fig07_rose_normals",
-    "fig08_rose_normal_forces",
-    "fig09_rose_tangential_forces",
-    "fig10_anisotropy",
-    "fig11_directions",
-    "fig12_stress_fabric",
-    "fig13_stress_dilatancy",
-    "fig13b_dilatancy_error_vs_M",
-    "specimen_gamma",
-)
-
-
-def frame_cell(endpoints: np.ndarray, cfg: SimpleShearConfig) -> np.ndarray:
-    """`specimen_corners` of a stored frame: its wall end points (W, 2, 2) [m] and the run's config."""
-    e = np.asarray(endpoints, dtype=np.float64)
-    return specimen_corners(SimpleNamespace(p0=e[:, 0], p1=e[:, 1]), float(cfg.specimen.width))
+__all__ = [
+    "BOTTOM",
+    "LEFT",
+    "RIGHT",
+    "SCENE",
+    "TOP",
+    "SceneState",
+    "ShearStage",
+    "ShearTest",
+    "SimpleShear",
+    "height",
+    "observe",
+    "plan",
+    "side_angle",
+    "specimen_corners",
+    "specimen_observables",
+]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -144,12 +110,8 @@ def frame_cell(endpoints: np.ndarray, cfg: SimpleShearConfig) -> np.ndarray:
 @dataclass
 class SceneState(SceneStateMixin):
     stage: str = "consolidation"  # consolidation | shear | done
-    trial: int = 0
-    mu_prep: float = 0.0
-    mu_lo: float = 0.0  # bracket of the preparation friction
-    mu_hi: float = -1.0  # < 0: not bracketed yet
-    e_lo: float = math.nan
-    e_hi: float = math.nan
+    trial: int = 0  # the preparation trial (0-based)
+    mu_prep: float = 0.0  # its preparation friction
     h0: float = math.nan  # height at the start of shear [m]
     x_top0: float = math.nan  # top wall's x at the start of shear [m]
     gamma: float = 0.0
@@ -164,44 +126,7 @@ class SceneState(SceneStateMixin):
 
 
 # ---------------------------------------------------------------------------------------------
-# Engine helpers
-
-
-def contact_dict(eng: Engine) -> dict[str, np.ndarray]:
-    """The engine's contact list as a mapping of arrays (see `simshear.state.ContactList`)."""
-    c = eng.contacts()
-    return {name: getattr(c, name) for name in CONTACT_FIELDS}
-
-
-# ---------------------------------------------------------------------------------------------
 # Measurements
-
-
-def void_ratio(eng: Engine, width: float) -> float:
-    """Void ratio of the whole specimen (void / solid area inside the four walls) [-]."""
-    p = eng.particles
-    return measure.void_ratio_polygon(p.pos, p.radius, specimen_corners(eng.walls, width)).e
-
-
-def max_overlap_ratio(radius: np.ndarray, contacts: dict[str, np.ndarray]) -> float:
-    """Largest overlap over the smaller radius of its pair (the disk's radius at a wall) [-]."""
-    j = contacts["j"]
-    if len(j) == 0:
-        return 0.0
-    r = radius[contacts["i"]]
-    pp = j >= 0
-    r = np.where(pp, np.minimum(r, radius[np.where(pp, j, 0)]), r)
-    return float(np.max(contacts["overlap"] / r))
-
-
-def unbalanced_ratio(eng: Engine, contacts: dict[str, np.ndarray]) -> float:
-    """Mean unbalanced force over mean contact normal force (PFC-style equilibrium measure) [-]."""
-    p = eng.particles
-    free = ~p.fixed
-    mean_contact = float(np.mean(contacts["fn"])) if len(contacts["fn"]) else 0.0
-    if mean_contact == 0.0:
-        return math.inf
-    return float(np.mean(np.hypot(p.force[free, 0], p.force[free, 1]))) / mean_contact
 
 
 def specimen_observables(eng: Engine, cell: np.ndarray, area: float, circle_radius: float) -> dict[str, Any]:
@@ -296,7 +221,8 @@ def nominal_shear_rate(shear, h: float) -> float:
 class ShearTest(ProgramMixin):
     """The simple-shear test's program (`simshear.driver.Program`): preparation with its friction trials
     and consolidation (`prepare`), then the shear stage (`ShearStage`). The preparation's steps are
-    public (`grow`, `gas`, `settle`, `deposit`, `consolidate_once`) for studies of the specimen
+    those of the toolkit (`self.preparation`, a `simshear.scenes.preparation.Preparation` in the device's
+    frame; `consolidate_once` is one trial), public for studies of the specimen
     (`scripts/preparation_study.py`); `driver` is the `Driver` that runs it (set by the driver)."""
 
     timing_keys = ("prepare_s", "shear_s")
@@ -310,226 +236,38 @@ class ShearTest(ProgramMixin):
         self.st = SceneState()
         self.driver: Driver | None = None
         self._specimen = specimen
-        self._gas_state: dict[str, np.ndarray] | None = None  # the one-dimensional preparations' gas
+        self.preparation = Preparation(self, DeviceFrame(cfg))
 
     # -- what the driver asks (and `ProgramMixin`) ----------------------------------------------
     def stages(self, eng: Engine) -> list[ShearStage]:  # noqa: ARG002
         return [] if self.finished else [ShearStage(self)]
 
     def status(self) -> dict[str, Any]:
-        st = self.st
-        return {
-            "shear_strain": st.gamma,
-            "stage": st.stage,
-            "consolidation_void_ratio": st.consolidation_void_ratio,
-            "preparation_friction": st.mu_prep,
-        }
+        return shear_status(self.st)
 
     def numerics_changed(self) -> None:
         self.st.gamma_per_step = 0.0  # re-measured with the new timestep
 
-    # -- engine construction ---------------------------------------------------------------------
-    def _engine(self, particles: Particles, walls: Walls, friction: float) -> Engine:
-        cfg = self.cfg
-        return build_engine(
-            particles, walls, cfg.material, cfg.numerics, friction, bbox=self._bbox(), rolling=False
-        )
-
-    def _bbox(self) -> tuple[float, float, float, float]:
-        w = self.cfg.specimen.width
-        L = self.cfg.walls.length
-        return (-L, -0.5 * L, w + L, 1.5 * L)
-
-    def _fresh_specimen(self, h: float) -> tuple[Particles, Walls]:
-        """Full-size disks (positions placed at INITIAL_SCALE of their radii) in a frame of height h [m]."""
-        sp = self.cfg.specimen
-        rng = np.random.default_rng(self.cfg.seed)
-        radius = mix_radii(sp.radii, sp.counts, rng)
-        small = radius * INITIAL_SCALE
-        pos = place_disks(small, (0.0, 0.0, sp.width, h), rng, check=self.driver.check_stop)
-        particles = Particles.from_disks(pos, radius, self.cfg.material.density)
-        return particles, device_walls(sp.width, self.cfg.walls.length, h)
-
-    def grow(self, h: float, friction: float) -> Engine:
-        """Disks placed small in a frame of height h [m] and grown to full size at `friction`, walls fixed
-        (40 increments, each followed by relaxation)."""
-        particles, walls = self._fresh_specimen(h)
-        # compile (or load from cache) before the first engine, so that compiling is not counted as running
-        self.driver.warmup(self.cfg.numerics.threads, self.cfg.material.rolling is not None)
-        eng = self._engine(particles, walls, friction=friction)
-        full = eng.particles.radius.copy()  # internal (reordered) particle order
-        eng.set_radii(full * INITIAL_SCALE)  # placed small (masses and timestep are of the full disks)
-        n_inc = 40
-        relax = max(20, int(0.002 / eng.dt))
-        for s in np.linspace(INITIAL_SCALE, 1.0, n_inc + 1)[1:]:
-            eng.set_radii(full * s)
-            self.driver.advance(eng, relax)
-        self.driver.advance(eng, 5 * relax)
-        return eng
-
-    def gas(self) -> Engine:
-        """A fresh copy of the loose gas the one-dimensional preparations start from: frictionless growth
-        in the tall frame (area fraction `specimen.gas_area_fraction`, well below jamming, so no contact
-        network spans it). Made once per run and copied for every trial of the friction bracketing, so
-        that the trials differ only in the compaction friction."""
-        if self._gas_state is None:
-            self._gas_state = self.grow(self.cfg.specimen.gas_height, 0.0).checkpoint()
-        return Engine.from_checkpoint(self._gas_state)
-
-    def settle(self, eng: Engine, friction: float, label: str, vmax: float | None = None) -> Engine:
-        """Top wall on the servo at the consolidation stress (speed limit `vmax` [m/s], default
-        `servo.max_velocity`), interparticle friction `friction`, until the stress is within
-        `stress_tolerance` and the unbalanced force ratio below its bound for three checks in a row
-        (every 2 ms of simulated time)."""
-        cfg = self.cfg
-        eng.mu_pp = friction
-        target = cfg.consolidation.normal_stress * cfg.specimen.width
-        vmax = cfg.servo.max_velocity if vmax is None else vmax
-        eng.walls.set_servo(TOP, (0.0, 1.0), target, gain=cfg.servo.gain, vmax=vmax)
-        chunk = max(50, int(0.002 / eng.dt))
-        t_end = eng.time + cfg.consolidation.max_time
-        settled = 0
-        while True:
-            self.driver.advance(eng, chunk)
-            sigma = eng.walls.force[TOP, 1] / cfg.specimen.width
-            err = abs(sigma - cfg.consolidation.normal_stress) / cfg.consolidation.normal_stress
-            ubf = unbalanced_ratio(eng, contact_dict(eng))
-            self.driver.progress(
-                {"stage": f"{label} (trial {self.st.trial + 1})", "stress": sigma, "ubf": ubf}
-            )
-            ok = err < cfg.consolidation.stress_tolerance and ubf < cfg.consolidation.unbalanced_force_ratio
-            settled = settled + 1 if ok else 0
-            if settled >= 3:
-                return eng
-            if eng.time > t_end:
-                raise ConfigError(
-                    f"{label} did not settle within consolidation.max_time={cfg.consolidation.max_time} s "
-                    f"(friction {friction:.3g}, stress error {err:.3%}, unbalanced force ratio {ubf:.2e}); "
-                    "raise max_time or loosen consolidation.stress_tolerance / unbalanced_force_ratio"
-                    + (
-                        "; with material.local_damping = 0 nothing damps the motion: set it (0.7 in the paper)"
-                        if cfg.material.local_damping == 0 and cfg.material.normal_damping_ratio == 0
-                        else ""
-                    )
-                )
-
-    def deposit(self, eng: Engine, friction: float) -> Engine:
-        """Let the gas settle under gravity (9.81 m/s^2, -y) onto the bottom wall at `friction` until the
-        unbalanced force ratio stays below 10 x its consolidation bound (a deposit at rest, for a few
-        kPa of self-weight), then switch gravity off and bring the top wall down to the top of the
-        deposit (it would otherwise travel the empty height at the servo's speed limit)."""
-        cfg = self.cfg
-        eng.mu_pp = friction
-        eng.gravity[:] = (0.0, -GRAVITY)
-        chunk = max(50, int(0.002 / eng.dt))
-        t_end = eng.time + cfg.consolidation.max_time
-        # free fall over the gas height takes sqrt(2 h / g); no check can pass before the disks land
-        self.driver.advance(eng, int(math.sqrt(2.0 * cfg.specimen.gas_height / GRAVITY) / eng.dt))
-        settled = 0
-        while settled < 3:
-            self.driver.advance(eng, chunk)
-            ubf = unbalanced_ratio(eng, contact_dict(eng))
-            self.driver.progress({"stage": f"deposition (trial {self.st.trial + 1})", "ubf": ubf})
-            settled = settled + 1 if ubf < 10.0 * cfg.consolidation.unbalanced_force_ratio else 0
-            if eng.time > t_end:
-                raise ConfigError(
-                    f"deposition did not come to rest within consolidation.max_time={cfg.consolidation.max_time} s "
-                    f"(friction {friction:.3g}, unbalanced force ratio {ubf:.2e}); raise max_time"
-                )
-        eng.gravity[:] = 0.0
-        p = eng.particles
-        top = float(np.max(p.pos[:, 1] + p.radius))
-        eng.translate_wall(TOP, (0.0, top - height(eng.walls)))
-        return eng
-
+    # -- stage 1 -------------------------------------------------------------------------------
     def consolidate_once(self, mu: float) -> Engine:
         """One trial of stage 1 at preparation (compaction) friction mu: make the specimen as
         `specimen.preparation` says, then consolidate it at `consolidation.friction`."""
-        cfg = self.cfg
-        method = cfg.specimen.preparation
-        if method == "radius_expansion":
-            eng = self.grow(cfg.specimen.height, mu)
-        else:
-            eng = self.gas()
-            if method == "deposition":
-                self.deposit(eng, mu)
-            # one-dimensional compression: 0.02, 0.05 and 0.2 m/s gave the same K0, fabric and void ratio
-            # within the seed-to-seed scatter (README), so the default is the fastest of them
-            self.settle(eng, mu, "one-dimensional compression", vmax=cfg.specimen.compaction_velocity)
-        return self.settle(eng, cfg.consolidation.friction, "consolidation")
+        return consolidate_device_trial(self.preparation, mu)
 
     def prepare(self, driver: Driver | None = None) -> Engine:
-        """Stage 1: find the preparation friction that meets the void ratio; return the consolidated engine.
-
-        The void ratio after consolidation grows with the preparation friction (friction jams the packing
-        earlier, looser). Trials start frictionless (the densest); the friction is then doubled from 0.1
-        until the target is bracketed, then chosen inside the bracket by `_next_friction`. The search
-        stops at the first trial within the tolerance."""
+        """Stage 1: the preparation friction that meets the void ratio (`Preparation.bracket`: the
+        first trial frictionless, then doubled from 0.1 until bracketed, then `next_friction`); the
+        consolidated engine."""
         if driver is not None:
             self.driver = driver
         if self._specimen is not None:
             eng, self.st = self._specimen
             return eng
-        cfg = self.cfg
-        sp = cfg.specimen
-        st = self.st
-        target = sp.void_ratio
-        tried: list[tuple[float, float]] = []
-        lo: tuple[float, float] | None = None  # (mu_p, e) with e below the target
-        hi: tuple[float, float] | None = None  # (mu_p, e) with e above the target
-        mu = 0.0
-        for trial in range(sp.max_preparation_trials):
-            st.trial = trial
-            st.mu_prep = mu
-            try:
-                eng = self.consolidate_once(mu)
-            except NumericalError as exc:
-                # the overlap the consolidation stress itself makes, F / kn ~ 2 r sigma / kn over r
-                # (0.5% at 130 kPa on 5e7 N/m): far below the limit, an overlap in the densest
-                # (frictionless) trial means the disks do not fit the frame of this void ratio, a
-                # target below what this preparation reaches (issue 10 case 15), not a numerical failure
-                load = 2.0 * cfg.consolidation.normal_stress / cfg.material.contact_stiffness()["kn_pp"]
-                # (only radius expansion grows the disks in the frame of the target void ratio; the
-                # one-dimensional preparations grow them in the tall gas frame, whatever the target)
-                fits = sp.preparation != "radius_expansion" or lo is not None
-                if exc.cause != OVERLAP or fits or load > 0.5 * cfg.numerics.max_overlap_ratio:
-                    raise
-                raise ConfigError(
-                    f"specimen.void_ratio={target}: the disks overlap by more than numerics.max_overlap_ratio "
-                    f"while growing to full size in the frame of this void ratio (trial {trial + 1}, mu_p = "
-                    f"{mu:g}), so it is below the densest specimen this preparation makes; choose a larger "
-                    f"void ratio (frictionless radius expansion reaches about 0.18 with the paper's mix; "
-                    f"no packing of these disks is denser than e = {densest_void_ratio(sp.radii):.4f})"
-                ) from None
-            e = void_ratio(eng, sp.width)
-            tried.append((mu, e))
-            if abs(e - target) <= sp.void_ratio_tolerance:
-                st.consolidation_void_ratio = e
-                st.consolidation_steps = eng.step
-                return eng
-            if e < target:
-                lo = (mu, e)
-            else:
-                hi = (mu, e)
-            if lo is None:  # the frictionless preparation is the densest this method makes
-                other = "radius_expansion" if sp.preparation != "radius_expansion" else "oedometric"
-                raise ConfigError(
-                    f"specimen.void_ratio={target}: the densest specimen the '{sp.preparation}' preparation "
-                    f"makes (frictionless) has e = {e:.4f} after consolidation; choose a void ratio of at "
-                    f"least {e - sp.void_ratio_tolerance:.4f}, or specimen.preparation={other} (the methods "
-                    "reach different densities; small specimens are looser near the walls)"
-                )
-            if hi is None:  # not bracketed yet: a higher friction makes a looser packing
-                mu = 0.1 if mu == 0.0 else 2.0 * mu
-            else:
-                mu = _next_friction(tried, lo, hi, target)
-        got = ", ".join(f"mu_p={m:.3g}: e={e:.4f}" for m, e in tried)
-        raise ConfigError(
-            f"specimen.void_ratio={target} was not reached within {sp.void_ratio_tolerance} in "
-            f"{sp.max_preparation_trials} trials of the '{sp.preparation}' preparation ({got}); this mix and "
-            "stress may not reach it: change the void ratio, raise specimen.max_preparation_trials or "
-            "specimen.void_ratio_tolerance"
-        )
+        grows = self.cfg.specimen.preparation == "radius_expansion"
+        eng, e = self.preparation.bracket(self.consolidate_once, grows_in_target=grows)
+        self.st.consolidation_void_ratio = e
+        self.st.consolidation_steps = eng.step
+        return eng
 
     # -- stage 2 -------------------------------------------------------------------------------
     def start_shear(self, eng: Engine) -> None:
@@ -565,43 +303,45 @@ class ShearTest(ProgramMixin):
         """Shear strain: the top wall's displacement since the start of the shear over the height [-]."""
         return (float(eng.walls.p0[TOP, 0]) - self.st.x_top0) / height(eng.walls)
 
-    def check_record(self, eng: Engine, row: dict[str, Any]) -> None:
-        """Cheap health checks at every record (the kernel checks non-finite values and overlaps itself):
-        energy growing without a source (`simshear.scenes.check_energy_growth`), and a warning, once,
-        for overlaps beyond `numerics.overlap_warning_ratio`."""
-        check_energy_growth(eng.step, row, self.st.elastic0)
-        warn_at = self.cfg.numerics.overlap_warning_ratio
-        if row["max_overlap_ratio"] > warn_at and not self.st.overlap_warned:
-            self.st.overlap_warned = True
-            self.st.warn(overlap_warning(row["max_overlap_ratio"], warn_at, f"gamma = {self.st.gamma:.4f}"))
+
+def consolidate_device_trial(prep: Preparation, mu: float) -> Engine:
+    """One preparation trial of a specimen in the device (simple shear, biaxial) at preparation
+    friction mu: made as `specimen.preparation` says (radius expansion in the frame of the target; or
+    the gas, deposited under gravity for 'deposition', compressed one-dimensionally), then consolidated
+    at `consolidation.friction` by the top wall's servo."""
+    cfg = prep.cfg
+    if cfg.specimen.preparation == "radius_expansion":
+        eng = prep.grow(cfg.specimen.height, mu)
+    else:
+        eng = prep.gas()
+        if cfg.specimen.preparation == "deposition":
+            prep.deposit(eng, mu)
+        # one-dimensional compression: 0.02, 0.05 and 0.2 m/s gave the same K0, fabric and void ratio
+        # within the seed-to-seed scatter (README), so the default is the fastest of them
+        prep.compact(eng, mu)
+    return prep.settle(eng, cfg.consolidation.friction, "consolidation", cfg.servo.max_velocity)
 
 
-class ShearStage:
+class ShearStage(StrainStage):
     """Stage 2 (`simshear.driver.Stage`), on the clock of the shear strain: records every
     `output.series_interval`, frames every `output.frame_interval` and at `output.frame_strains`, to
-    `shear.target_shear_strain`."""
+    `shear.target_shear_strain` (`simshear.scenes.program.StrainStage`)."""
 
     name = "shear"
     timing_key = "shear_s"
-    tolerance = 1e-9
-    checkpoint_at_begin = True  # the start of the shear is the run file's first data
+    frame_format = "gamma={:g}"
 
     def __init__(self, test: ShearTest):
-        out = test.cfg.output
-        self.test = test
-        self.end = test.cfg.shear.target_shear_strain
-        self.requested = At(out.frame_strains, fmt="gamma={:g}")
-        self.regular = Periodic(out.frame_interval, start=0.0)
-        self.operations = [
-            Operation("record", Periodic(out.series_interval, start=0.0), self._record),
-            Operation("frame", AnyOf(self.requested, self.regular), self._frame),
-        ]
+        super().__init__(test, test.cfg.shear.target_shear_strain)
 
-    def begin(self, driver: Driver, eng: Engine) -> None:
+    def start(self, eng: Engine) -> None:
         self.test.start_shear(eng)
-        at_zero = self.requested.mark_done(0.0)
-        self._write_frame(eng, "gamma=0" if at_zero else "start of shear")
-        self.regular.next = self.test.cfg.output.frame_interval
+
+    def frame_strain(self) -> float:
+        return self.test.st.gamma
+
+    def where(self) -> str:
+        return f"gamma = {self.test.st.gamma:.4f}"
 
     def clock(self, eng: Engine) -> float:
         st = self.test.st
@@ -623,29 +363,13 @@ class ShearStage:
     def observe(self, eng: Engine) -> dict[str, Any]:
         return observe(eng, self.test.cfg, self.test.st)
 
-    def check(self, eng: Engine, row: dict[str, Any]) -> None:
-        self.test.check_record(eng, row)
-
-    def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self.test.driver.write_row(eng, row)
-        self.test.st.records += 1
-
-    def _write_frame(self, eng: Engine, label: str) -> None:
-        self.test.driver.write_frame(eng, label, shear_strain=self.test.st.gamma)
-
-    def _frame(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
-        self._write_frame(eng, ",".join(labels))
-
-    def finish(self) -> None:
-        self.test.st.stage = "done"
-
     def progress(self, eng: Engine, row: dict[str, Any]) -> dict[str, Any]:
         st = self.test.st
         return {
             "stage": "shear",
             "gamma": st.gamma,
             "target": self.end,
-            "stress_ratio": _ratio(row["stress"]),
+            "stress_ratio": stress_ratio(row["stress"]),
             "step": eng.step,
         }
 
@@ -703,7 +427,7 @@ class SimpleShear:
         """Reopen an interrupted or failed run at its last checkpoint (`simshear.driver.Driver.resume`:
         `overrides` may change only `numerics.*`); then `continue_run`."""
         sim = cls.__new__(cls)
-        sim.driver = Driver.resume(out, progress, overrides)
+        sim.driver = Driver.resume(out, get, progress, overrides)
         sim.test = sim.driver.program
         return sim
 
@@ -711,39 +435,6 @@ class SimpleShear:
         """Shear on from the checkpoint to the target strain."""
         self.driver.continue_run()
         return self.st
-
-
-def _next_friction(
-    tried: list[tuple[float, float]], lo: tuple[float, float], hi: tuple[float, float], target: float
-) -> float:
-    """The next preparation friction inside the bracket lo = (mu, e < target), hi = (mu, e > target).
-
-    e(mu) is monotone on average but chaotic in detail: neighbouring frictions scatter by up to 0.008 in
-    e on the loose side (measured), more than the usual tolerance of 0.005, so a plain secant through
-    the bracket's ends chases noise. The root is predicted instead from a least-squares line through
-    every trial within 0.03 of the target in e (the bracket's ends among them; with only those two it is
-    the secant), and kept at least 15% of the bracket's width away from its ends (safeguarded regula
-    falsi). A friction is never tried twice (a trial is deterministic)."""
-    near = [(m, e) for m, e in tried if abs(e - target) <= 0.03] or [lo, hi]
-    m = np.array([x[0] for x in near])
-    e = np.array([x[1] for x in near])
-    slope, icpt = np.polyfit(m, e, 1) if len(near) >= 2 and np.ptp(m) > 0 else (0.0, 0.0)
-    if slope > 0:
-        root = (target - icpt) / slope
-    else:  # no usable trend among the near points: the secant of the bracket
-        root = lo[0] + (target - lo[1]) / (hi[1] - lo[1]) * (hi[0] - lo[0])
-    width = hi[0] - lo[0]
-    mu = min(hi[0] - 0.15 * width, max(lo[0] + 0.15 * width, root))
-    done = {x[0] for x in tried}
-    while mu in done:  # pragma: no cover - only if the clamp lands exactly on an earlier trial
-        mu = 0.5 * (mu + hi[0])
-    return float(mu)
-
-
-def _ratio(sigma: np.ndarray) -> float:
-    p = 0.5 * (sigma[0, 0] + sigma[1, 1])
-    q = math.hypot(0.5 * (sigma[0, 0] - sigma[1, 1]), sigma[0, 1])
-    return q / p if p > 0 else math.nan
 
 
 # ---------------------------------------------------------------------------------------------
@@ -757,9 +448,6 @@ def plan(cfg: SimpleShearConfig) -> ScenePlan:
     sp = cfg.specimen
     h = sp.height
     rate = nominal_shear_rate(sh, h)
-    t_shear = sh.target_shear_strain / rate
-    t_prep = cfg.consolidation.max_time
-    out = cfg.output
     notes = [f"specimen height for e = {sp.void_ratio}: {h:.5g} m", f"nominal shear rate {rate:.4g} 1/s"]
     if sh.top_motion == "configured" and not math.isclose(
         sh.top_velocity, sh.side_wall_rate * h, rel_tol=0.02
@@ -768,23 +456,22 @@ def plan(cfg: SimpleShearConfig) -> ScenePlan:
             f"top_velocity {sh.top_velocity:g} m/s differs from side_wall_rate x height "
             f"{sh.side_wall_rate * h:.4g} m/s: the top wall's ends drift along the side walls"
         )
+    records, frames = strain_outputs(sh.target_shear_strain, cfg.output)
     return ScenePlan(
         radius=np.asarray(sp.radii, dtype=np.float64),
         mass_radii=list(sp.radii),
         n_particles=sp.n_particles,
         stages=[
-            {"name": "preparation and consolidation", "time_s": t_prep, "bound": "at most"},
-            {"name": "shear", "time_s": t_shear, "bound": "about"},
+            {
+                "name": "preparation and consolidation",
+                "time_s": cfg.consolidation.max_time,
+                "bound": "at most",
+            },
+            {"name": "shear", "time_s": sh.target_shear_strain / rate, "bound": "about"},
         ],
-        records=math.floor(sh.target_shear_strain / out.series_interval + 1e-9) + 1,
-        frames=math.floor(sh.target_shear_strain / out.frame_interval + 1e-9)
-        + 1
-        + len(set(out.frame_strains)),
-        keys={
-            "records": "output.series_interval",
-            "frames": "output.frame_interval",
-            "particles": "specimen.counts",
-        },
+        records=records,
+        frames=frames,
+        keys=dict(SPECIMEN_KEYS),
         notes=notes,
         repeats=sp.max_preparation_trials - 1,
         extra_wall_s=sp.max_preparation_trials * sp.n_particles * PLACEMENT_COST_S,
@@ -804,25 +491,14 @@ def _triggers(tree: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _summary(driver: Driver) -> tuple[dict[str, str], list[str]]:
-    st = driver.program.st
-    return {"gamma": f"{st.gamma:.4f}", "e_consolidated": f"{st.consolidation_void_ratio:.4f}"}, []
-
-
 SCENE = Scene(
     name="simple_shear",
     config=SimpleShearConfig,
     program=ShearTest,
     plan=plan,
-    analysis=AnalysisFacts(
-        walls=(Wall(BOTTOM, "bottom"), Wall(LEFT, "left"), Wall(RIGHT, "right"), Wall(TOP, "top")),
-        circle=True,
-        shear=True,
-        figures=SPECIMEN_FIGURES,
-        cell=frame_cell,
-    ),
+    analysis=facts.SHIPPED["simple_shear"],
     first_stage="the shear stage",
     triggers=_triggers,
-    summary=_summary,
+    summary=shear_summary,
     study=True,
 )
