@@ -169,7 +169,7 @@ def test_observing_a_record_twice_gives_the_same_record(tiny_cell, tmp_path):
     driver = Driver(registry.get("periodic_shear"), test, cfg, tmp_path / "x.h5")
     eng = test.prepare(driver)
     stage = PeriodicShearStage(test)
-    test.start_shear(eng)
+    test.start_stage(eng)
     driver.current = stage
     eng.run(200)
     stage.clock(eng)

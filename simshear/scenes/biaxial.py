@@ -54,11 +54,10 @@ from simshear import measure
 from simshear.config import BiaxialConfig
 from simshear.driver import Driver
 from simshear.engine import Engine
-from simshear.scenes import facts
 from simshear.scenes.facts import BOTTOM, LEFT, RIGHT, TOP, height, rectangle_corners
 from simshear.scenes.facts import lateral_width as width
-from simshear.scenes.preparation import PLACEMENT_COST_S, DeviceFrame, Preparation, start_rolling
-from simshear.scenes.program import SPECIMEN_KEYS, ProgramMixin, SceneStateMixin, StrainStage, strain_outputs
+from simshear.scenes.preparation import DeviceFrame, Preparation, start_rolling
+from simshear.scenes.program import ProgramMixin, SceneStateMixin, StrainStage, specimen_plan
 from simshear.scenes.registry import Scene, ScenePlan
 from simshear.scenes.simple_shear import consolidate_device_trial, specimen_observables
 
@@ -158,14 +157,11 @@ class BiaxialTest(ProgramMixin):
     for each trial), the isotropic consolidation (`consolidate_isotropic`), then the compression stage
     (`CompressionStage`)."""
 
-    timing_keys = ("prepare_s", "compression_s")
-    preparation_key = "prepare_s"
+    stage_key = "compression_s"
     state_class = BiaxialState
 
     def __init__(self, cfg: BiaxialConfig):
-        self.cfg = cfg
-        self.st = BiaxialState()
-        self.driver: Driver | None = None
+        super().__init__(cfg)
         self.preparation = Preparation(self, DeviceFrame(cfg))
 
     # -- what the driver asks (and `ProgramMixin`) ----------------------------------------------
@@ -229,7 +225,7 @@ class BiaxialTest(ProgramMixin):
         )
 
     # -- stage 2 -------------------------------------------------------------------------------
-    def start_compression(self, eng: Engine) -> None:
+    def start_stage(self, eng: Engine) -> None:
         """Stage 2 begins: compression friction, the top wall off its servo and moving down at
         axial_strain_rate x h0, the lateral walls on their servos at the confining stress."""
         cfg = self.cfg
@@ -264,19 +260,11 @@ class CompressionStage(StrainStage):
 
     name = "compression"
     timing_key = "compression_s"
+    end_key = "compression.target_axial_strain"
     frame_format = "eps_a={:g}"
-
-    def __init__(self, test: BiaxialTest):
-        super().__init__(test, test.cfg.compression.target_axial_strain)
-
-    def start(self, eng: Engine) -> None:
-        self.test.start_compression(eng)
-
-    def frame_strain(self) -> float:
-        return self.test.st.deviatoric_strain
-
-    def where(self) -> str:
-        return f"eps_1 = {self.test.st.axial_strain:.4f}"
+    strain = "axial_strain"
+    strain_label = "eps_1"
+    frame_strain = "deviatoric_strain"
 
     def clock(self, eng: Engine) -> float:
         st = self.test.st
@@ -316,30 +304,16 @@ def plan(cfg: BiaxialConfig) -> ScenePlan:
     consolidation may each run to consolidation.max_time; the compression lasts target / rate)."""
     sp = cfg.specimen
     cp = cfg.compression
-    records, frames = strain_outputs(cp.target_axial_strain, cfg.output)
-    return ScenePlan(
-        radius=np.asarray(sp.radii, dtype=np.float64),
-        mass_radii=list(sp.radii),
-        n_particles=sp.n_particles,
-        stages=[
-            {
-                "name": "preparation and consolidation",
-                "time_s": cfg.consolidation.max_time,
-                "bound": "at most",
-            },
-            {"name": "isotropic consolidation", "time_s": cfg.consolidation.max_time, "bound": "at most"},
-            {"name": "compression", "time_s": cp.target_axial_strain / cp.axial_strain_rate, "bound": ""},
-        ],
-        records=records,
-        frames=frames,
-        keys=dict(SPECIMEN_KEYS),
-        notes=[
-            f"specimen height for e = {sp.void_ratio}: {sp.height:.5g} m",
-            f"top wall speed {cp.axial_strain_rate * sp.height:.4g} m/s (axial_strain_rate x height)",
-        ],
-        repeats=sp.max_preparation_trials - 1,
-        extra_wall_s=sp.max_preparation_trials * sp.n_particles * PLACEMENT_COST_S,
-    )
+    stages = [
+        {"name": "isotropic consolidation", "time_s": cfg.consolidation.max_time, "bound": "at most"},
+        {"name": "compression", "time_s": cp.target_axial_strain / cp.axial_strain_rate, "bound": ""},
+    ]
+    notes = [
+        f"specimen height for e = {sp.void_ratio}: {sp.height:.5g} m",
+        f"top wall speed {cp.axial_strain_rate * sp.height:.4g} m/s (axial_strain_rate x height)",
+    ]
+    trials = sp.max_preparation_trials
+    return specimen_plan(cfg, cp.target_axial_strain, cfg.consolidation.max_time, stages, notes, trials)
 
 
 def _summary(driver: Driver) -> tuple[dict[str, str], list[str]]:
@@ -352,12 +326,4 @@ def _summary(driver: Driver) -> tuple[dict[str, str], list[str]]:
     }, []
 
 
-SCENE = Scene(
-    name="biaxial",
-    config=BiaxialConfig,
-    program=BiaxialTest,
-    plan=plan,
-    analysis=facts.SHIPPED["biaxial"],
-    first_stage="the compression stage",
-    summary=_summary,
-)
+SCENE = Scene("biaxial", BiaxialTest, plan, first_stage="the compression stage", summary=_summary)

@@ -23,8 +23,8 @@ from simshear import measure
 from simshear.config import ParticlesConfig
 from simshear.driver import AnyOf, At, Driver, Operation, Periodic
 from simshear.engine import Engine
-from simshear.scenes import facts
 from simshear.scenes.preparation import build_engine
+from simshear.scenes.program import ProgramMixin, SceneStateMixin
 from simshear.scenes.registry import Scene, ScenePlan
 from simshear.state import Particles, Walls
 
@@ -91,9 +91,10 @@ def wall_sides(eng: Engine) -> np.ndarray:
 
 
 @dataclass
-class RunState:
+class RunState(SceneStateMixin):
     """What a resume needs beyond the engine: the disks' sides of the walls at the start (N, W), the
-    last step of the run (-1: to be worked out from the duration), the warnings, whether it is done."""
+    last step of the run (-1: to be worked out from the duration), the warnings, whether it is done.
+    Its tree is its own (an array, and no `stage`), its `warn` the mixin's."""
 
     sides0: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     end_step: int = -1
@@ -117,27 +118,17 @@ class RunState:
         )
 
 
-class ParticlesRun:
-    """The particles scene's program (`simshear.driver.Program`): build the engine, then one stage."""
+class ParticlesRun(ProgramMixin):
+    """The particles scene's program (`simshear.driver.Program`): build the engine, then one stage
+    (whose loop time is also the preparation's timing entry: there is one)."""
 
     timing_keys = ("run_s",)
     preparation_key = "run_s"
-
-    def __init__(self, cfg: ParticlesConfig):
-        self.cfg = cfg
-        self.st = RunState()
-        self.driver: Driver | None = None
+    state_class = RunState
 
     @property
     def finished(self) -> bool:
         return self.st.done
-
-    @property
-    def warnings(self) -> str:
-        return self.st.warnings
-
-    def warn(self, text: str) -> None:
-        self.st.warnings = f"{self.st.warnings}\n{text}" if self.st.warnings else text
 
     def prepare(self, driver: Driver) -> Engine:
         self.driver = driver
@@ -150,12 +141,6 @@ class ParticlesRun:
         if self.st.end_step < 0:
             self.st.end_step = eng.step + math.ceil((self.cfg.duration - eng.time) / eng.dt - 1e-9)
         return [] if self.finished else [RunStage(self)]
-
-    def state_tree(self) -> dict[str, Any]:
-        return self.st.to_tree()
-
-    def load_state(self, tree: dict[str, Any]) -> None:
-        self.st = RunState.from_tree(tree)
 
     def status(self) -> dict[str, Any]:
         return {}
@@ -232,11 +217,4 @@ def plan(cfg: ParticlesConfig) -> ScenePlan:
     )
 
 
-SCENE = Scene(
-    name="particles",
-    config=ParticlesConfig,
-    program=ParticlesRun,
-    plan=plan,
-    analysis=facts.SHIPPED["particles"],
-    first_stage="the run",
-)
+SCENE = Scene("particles", ParticlesRun, plan, first_stage="the run")

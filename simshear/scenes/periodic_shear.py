@@ -45,24 +45,14 @@ from simshear.config import PeriodicShearConfig
 from simshear.driver import Driver
 from simshear.engine import DEFAULT_SKIN_FRACTION, Engine
 from simshear.errors import ConfigError
-from simshear.scenes import facts
 from simshear.scenes.facts import cell_sides
 from simshear.scenes.preparation import (
-    PLACEMENT_COST_S,
     CellFrame,
     Preparation,
     contact_dict,
-    max_overlap_ratio,
-    unbalanced_ratio,
+    contact_observables,
 )
-from simshear.scenes.program import (
-    SPECIMEN_KEYS,
-    ProgramMixin,
-    SceneStateMixin,
-    shear_status,
-    shear_summary,
-    strain_outputs,
-)
+from simshear.scenes.program import ProgramMixin, SceneStateMixin, shear_status, shear_summary, specimen_plan
 from simshear.scenes.registry import Scene, ScenePlan
 from simshear.scenes.simple_shear import ShearStage
 
@@ -128,7 +118,6 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
     rate = cell_strain_rate(gd, h_rate)  # the cell's, the boundary's and the region's alike
     centre = np.array([cell["x0"] + 0.5 * lx, cell["y0"] + 0.5 * ly])
     fit = measure.circle_strain_rate(p.pos, p.vel, centre, 10.0 * (lx + ly))  # every disk
-    census = measure.contact_census(c["i"], c["j"], c["sliding"], p.n)
     e = CellFrame(cfg).void_ratio(eng)
     row = {
         "shear_strain": st.gamma,
@@ -145,12 +134,7 @@ def observe(eng: Engine, cfg: PeriodicShearConfig, st: PeriodicState) -> dict[st
         "spin": fit.spin,
         "void_ratio": e,
         "circle_porosity": e / (1.0 + e),
-        "contacts": census.contacts,
-        "wall_contacts": census.wall_contacts,
-        "coordination_number": census.coordination_number,
-        "sliding_fraction": census.sliding_fraction,
-        "unbalanced_force_ratio": unbalanced_ratio(eng, c),
-        "max_overlap_ratio": max_overlap_ratio(p.radius, c),
+        **contact_observables(eng, c),
     }
     row.update({f"energy_{k}": v for k, v in eng.energy().items()})
     fabric, tensor = measure.fabric_vectors(c["normal"], c["fn"], c["ft"], None)
@@ -168,14 +152,11 @@ class PeriodicShearTest(ProgramMixin):
     consolidation (`prepare`, the toolkit's in a periodic cell), then the shear stage
     (`PeriodicShearStage`)."""
 
-    timing_keys = ("prepare_s", "shear_s")
-    preparation_key = "prepare_s"
+    stage_key = "shear_s"
     state_class = PeriodicState
 
     def __init__(self, cfg: PeriodicShearConfig):
-        self.cfg = cfg
-        self.st = PeriodicState()
-        self.driver: Driver | None = None
+        super().__init__(cfg)
         sp = cfg.specimen
         self.preparation = Preparation(
             self, CellFrame(cfg), counts=[c * sp.copies for c in sp.counts], relax_placed=True
@@ -209,7 +190,7 @@ class PeriodicShearTest(ProgramMixin):
         return eng
 
     # -- stage 2 -------------------------------------------------------------------------------
-    def start_shear(self, eng: Engine) -> None:
+    def start_stage(self, eng: Engine) -> None:
         """Stage 2 begins: shearing friction, the affine profile added, the images moving, the height on
         the servo at the shear's normal stress."""
         cfg = self.cfg
@@ -290,38 +271,14 @@ def plan(cfg: PeriodicShearConfig) -> ScenePlan:
             "each pair has one nearest image (two cutoffs and a margin); raise specimen.copies or "
             "specimen.counts, or bring specimen.aspect_ratio closer to 1"
         )
-    records, frames = strain_outputs(sh.target_shear_strain, cfg.output)
-    return ScenePlan(
-        radius=np.asarray(sp.radii, dtype=np.float64),
-        mass_radii=list(sp.radii),
-        n_particles=sp.n_particles,
-        stages=[
-            {
-                "name": "preparation and consolidation",
-                "time_s": 2.0 * cfg.consolidation.max_time,
-                "bound": "at most",
-            },
-            {"name": "shear", "time_s": sh.target_shear_strain / sh.shear_rate, "bound": ""},
-        ],
-        records=records,
-        frames=frames,
-        keys=dict(SPECIMEN_KEYS),
-        notes=[
-            f"cell {sp.width:.5g} m wide, {sp.height:.5g} m high at e = {sp.void_ratio} "
-            f"({sp.width / cell:.1f} x {sp.height / cell:.1f} neighbour cells)",
-            f"image velocity jump {sh.shear_rate * sp.height:.4g} m/s (shear_rate x height)",
-        ],
-        repeats=sp.max_preparation_trials - 1,
-        extra_wall_s=sp.n_particles * PLACEMENT_COST_S,
-    )
+    shear = {"name": "shear", "time_s": sh.target_shear_strain / sh.shear_rate, "bound": ""}
+    notes = [
+        f"cell {sp.width:.5g} m wide, {sp.height:.5g} m high at e = {sp.void_ratio} "
+        f"({sp.width / cell:.1f} x {sp.height / cell:.1f} neighbour cells)",
+        f"image velocity jump {sh.shear_rate * sp.height:.4g} m/s (shear_rate x height)",
+    ]
+    # compaction and consolidation each may run to max_time; the disks are placed once (the gas)
+    return specimen_plan(cfg, sh.target_shear_strain, 2.0 * cfg.consolidation.max_time, [shear], notes, 1)
 
 
-SCENE = Scene(
-    name="periodic_shear",
-    config=PeriodicShearConfig,
-    program=PeriodicShearTest,
-    plan=plan,
-    analysis=facts.SHIPPED["periodic_shear"],
-    first_stage="the shear stage",
-    summary=shear_summary,
-)
+SCENE = Scene("periodic_shear", PeriodicShearTest, plan, first_stage="the shear stage", summary=shear_summary)

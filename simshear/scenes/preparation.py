@@ -59,6 +59,7 @@ __all__ = [
     "Preparation",
     "build_engine",
     "contact_dict",
+    "contact_observables",
     "device_walls",
     "max_overlap_ratio",
     "next_friction",
@@ -144,6 +145,22 @@ def max_overlap_ratio(radius: np.ndarray, contacts: dict[str, np.ndarray]) -> fl
     pp = j >= 0
     r = np.where(pp, np.minimum(r, radius[np.where(pp, j, 0)]), r)
     return float(np.max(contacts["overlap"] / r))
+
+
+def contact_observables(eng: Engine, contacts: dict[str, np.ndarray]) -> dict[str, float | int]:
+    """The observables of a record about the contacts `contacts` (`contact_dict`) of every specimen
+    scene: the census (contacts, wall contacts, coordination number, sliding fraction), the unbalanced
+    force ratio and the largest overlap ratio [-]."""
+    p = eng.particles
+    census = measure.contact_census(contacts["i"], contacts["j"], contacts["sliding"], p.n)
+    return {
+        "contacts": census.contacts,
+        "wall_contacts": census.wall_contacts,
+        "coordination_number": census.coordination_number,
+        "sliding_fraction": census.sliding_fraction,
+        "unbalanced_force_ratio": unbalanced_ratio(eng, contacts),
+        "max_overlap_ratio": max_overlap_ratio(p.radius, contacts),
+    }
 
 
 def unbalanced_ratio(eng: Engine, contacts: dict[str, np.ndarray]) -> float:

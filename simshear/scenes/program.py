@@ -6,8 +6,9 @@
 - `StrainStage`: the test stage on a strain clock: records every `output.series_interval`, frames every
   `output.frame_interval` and at `output.frame_strains`, to the target; each scene gives its clock,
   its steps toward a goal, its observables and its progress line;
-- `strain_outputs`: the plan's count of those records and frames; `shear_status` and `shear_summary`,
-  the status attributes and the summary line of a shear scene.
+- `specimen_plan` and `strain_outputs`: the plan of a specimen scene's config and its count of those
+  records and frames; `shear_status` and `shear_summary`, the status attributes and the summary line
+  of a shear scene.
 """
 
 from __future__ import annotations
@@ -16,10 +17,14 @@ import math
 from dataclasses import asdict
 from typing import Any
 
+import numpy as np
+
 from simshear.config import Numerics
 from simshear.core import ENERGY_GROWTH, NumericalError
 from simshear.driver import AnyOf, At, Driver, Operation, Periodic
 from simshear.engine import Engine
+from simshear.scenes.preparation import PLACEMENT_COST_S
+from simshear.scenes.registry import ScenePlan
 
 __all__ = [
     "SPECIMEN_KEYS",
@@ -31,6 +36,7 @@ __all__ = [
     "overlap_warning",
     "shear_status",
     "shear_summary",
+    "specimen_plan",
     "strain_outputs",
 ]
 
@@ -54,9 +60,22 @@ class SceneStateMixin:
 
 class ProgramMixin:
     """What the driver asks a specimen scene's program (`simshear.driver.Program`) about its state `st`
-    (a `SceneStateMixin` dataclass of type `state_class`): finished, warnings, the state's tree."""
+    (a `SceneStateMixin` dataclass of type `state_class`): finished, warnings, the state's tree; and
+    the program's start: its validated config `cfg`, a fresh state, no driver yet (the driver that
+    runs it sets itself). `stage_key`: the timing entry of its test stage (e.g. "shear_s")."""
 
     state_class: type
+    stage_key: str
+    preparation_key = "prepare_s"
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+        self.st = self.state_class()
+        self.driver: Driver | None = None
+
+    @property
+    def timing_keys(self) -> tuple[str, ...]:
+        return (self.preparation_key, self.stage_key)
 
     @property
     def finished(self) -> bool:
@@ -139,23 +158,28 @@ def check_record(eng: Engine, row: dict[str, Any], st, numerics: Numerics, where
 class StrainStage:
     """A test stage (`simshear.driver.Stage`) on the clock of a strain: records every
     `output.series_interval`, frames every `output.frame_interval` and at `output.frame_strains`, to
-    `end`; the first frame at its start. `test` is the program (its `cfg`, `st`, `driver`); a scene's
-    stage gives `name`, `timing_key`, `frame_format` (the label of a requested frame, e.g.
-    "gamma={:g}") and `start(eng)` (what begins the stage), `clock`, `step_toward`, `observe`,
-    `where()` (the place of a warning) and `progress`; `frame_strain()` is the strain a frame is
-    labelled with (the clock's by default) and `frame_walls(eng)` what a frame stores as walls (the
-    engine's walls by default)."""
+    the value of the config key `end_key`; the first frame at its start, which is the program's
+    `start_stage(eng)`. `test` is the program (its `cfg`, `st`, `driver`). A scene's stage declares
+    `name`, `timing_key`, `end_key`, `frame_format` (the label of a requested frame, e.g. "gamma={:g}"),
+    `strain` (the state's attribute of the clock's strain, named `strain_label` in warnings) and
+    `frame_strain` (the state's attribute a frame is labelled with), and gives `clock`, `step_toward`,
+    `observe` and `progress`; `frame_walls(eng)` is what a frame stores as walls (None: the engine's)."""
 
     name: str
     timing_key: str
+    end_key: str
     frame_format: str
+    strain: str
+    strain_label: str
+    frame_strain: str
     tolerance = 1e-9
     checkpoint_at_begin = True  # the start of the stage is the run file's first data
 
-    def __init__(self, test, end: float):
+    def __init__(self, test):
         out = test.cfg.output
+        section, key = self.end_key.split(".")
         self.test = test
-        self.end = end
+        self.end = getattr(getattr(test.cfg, section), key)
         self.requested = At(out.frame_strains, fmt=self.frame_format)
         self.regular = Periodic(out.frame_interval, start=0.0)
         self.operations = [
@@ -163,37 +187,26 @@ class StrainStage:
             Operation("frame", AnyOf(self.requested, self.regular), self._frame),
         ]
 
-    # what a scene's stage gives
-    def start(self, eng: Engine) -> None:
-        raise NotImplementedError
-
-    def frame_strain(self) -> float:
-        raise NotImplementedError
-
-    def where(self) -> str:
-        raise NotImplementedError
-
     def frame_walls(self, eng: Engine):  # noqa: ARG002
         return None
 
-    # the stage
     def begin(self, driver: Driver, eng: Engine) -> None:  # noqa: ARG002
-        self.start(eng)
+        self.test.start_stage(eng)
         at_zero = self.requested.mark_done(0.0)
         self._write_frame(eng, self.frame_format.format(0.0) if at_zero else f"start of {self.name}")
         self.regular.next = self.test.cfg.output.frame_interval
 
     def check(self, eng: Engine, row: dict[str, Any]) -> None:
-        check_record(eng, row, self.test.st, self.test.cfg.numerics, self.where())
+        where = f"{self.strain_label} = {getattr(self.test.st, self.strain):.4f}"
+        check_record(eng, row, self.test.st, self.test.cfg.numerics, where)
 
     def _record(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
         self.test.driver.write_row(eng, row)
         self.test.st.records += 1
 
     def _write_frame(self, eng: Engine, label: str) -> None:
-        self.test.driver.write_frame(
-            eng, label, shear_strain=self.frame_strain(), walls=self.frame_walls(eng)
-        )
+        strain = getattr(self.test.st, self.frame_strain)
+        self.test.driver.write_frame(eng, label, shear_strain=strain, walls=self.frame_walls(eng))
 
     def _frame(self, eng: Engine, row: dict[str, Any], labels: list[str]) -> None:  # noqa: ARG002
         self._write_frame(eng, ",".join(labels))
@@ -220,6 +233,31 @@ def strain_outputs(target: float, output) -> tuple[int, int]:
     records = math.floor(target / output.series_interval + 1e-9) + 1
     frames = math.floor(target / output.frame_interval + 1e-9) + 1 + len(set(output.frame_strains))
     return records, frames
+
+
+def specimen_plan(
+    cfg, target: float, preparation_s: float, stages: list[dict[str, Any]], notes: list[str], placements: int
+) -> ScenePlan:
+    """The `ScenePlan` of a specimen scene's config: the mix of `specimen` (radii, counts), a
+    preparation and consolidation trial of at most `preparation_s` [s] of simulated time (repeated up
+    to `specimen.max_preparation_trials` times) followed by `stages`, the records and frames of a
+    `StrainStage` to `target`, and `placements` placements of the disks (pure Python,
+    PLACEMENT_COST_S per disk)."""
+    sp = cfg.specimen
+    records, frames = strain_outputs(target, cfg.output)
+    preparation = {"name": "preparation and consolidation", "time_s": preparation_s, "bound": "at most"}
+    return ScenePlan(
+        radius=np.asarray(sp.radii, dtype=np.float64),
+        mass_radii=list(sp.radii),
+        n_particles=sp.n_particles,
+        stages=[preparation, *stages],
+        records=records,
+        frames=frames,
+        keys=dict(SPECIMEN_KEYS),
+        notes=notes,
+        repeats=sp.max_preparation_trials - 1,
+        extra_wall_s=placements * sp.n_particles * PLACEMENT_COST_S,
+    )
 
 
 def shear_status(st) -> dict[str, Any]:

@@ -40,8 +40,8 @@ Lees-Edwards periodic shear cell), step by step:
      budget by `reset_energy`); import nothing from `simshear.analysis`;
    - `plan(cfg) -> ScenePlan` (particles, radii, stages with their simulated time and steps, records
      and frames at most, the config keys that set them);
-   - `SCENE = Scene(name="biaxial", config=BiaxialConfig, program=BiaxialTest, plan=plan,
-     analysis=facts.SHIPPED["biaxial"], first_stage="the compression stage")`, its facts a row of
+   - `SCENE = Scene(name="biaxial", program=BiaxialTest, plan=plan, first_stage="the compression
+     stage")` (its config model is the union's member of that name), and its facts a row of
      `simshear.scenes.facts.SHIPPED` (`AnalysisFacts(walls=(Wall(0, "bottom"), ...), circle=True,
      figures=(...))`), so that the analysis knows them without importing the scene.
 3. Its tests, `tests/test_biaxial.py`: a tiny seeded config run end to end (`simshear.runner.run_config`),
@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from simshear.config import loads
+from simshear.config import MODELS, loads
 from simshear.errors import RunFileError
 from simshear.scenes.facts import SHIPPED, AnalysisFacts, Wall
 
@@ -116,22 +116,30 @@ def _stored_triggers(tree: dict[str, Any]) -> dict[str, Any]:
 @dataclass(frozen=True)
 class Scene:
     """A registered scene (module docstring). `program(cfg)`: a fresh program for a validated config;
-    `plan(cfg)`: its `ScenePlan`; `analysis`: its `AnalysisFacts`; `first_stage`: the first resumable
-    stage, in words ("the shear stage"; a stop before it cannot be resumed); `loads(text, overrides)`:
-    the config stored in a run file, validated (default `simshear.config.loads`); `triggers(tree)`:
-    the triggers' state in a checkpoint tree (a scene may read older layouts); `summary(driver)`: the
-    extra figures and warnings of the one-line summary after a run; `study`: `simshear study` runs it."""
+    `plan(cfg)`: its `ScenePlan`; `config`: its config model (default: the member of the union
+    `simshear.config.Config` tagged with its name); `analysis`: its `AnalysisFacts` (default: its
+    entry of `simshear.scenes.facts.SHIPPED`, or none); `first_stage`: the first resumable stage, in
+    words ("the shear stage"; a stop before it cannot be resumed); `loads(text, overrides)`: the config
+    stored in a run file, validated (default `simshear.config.loads`); `triggers(tree)`: the triggers'
+    state in a checkpoint tree (a scene may read older layouts); `summary(driver)`: the extra figures
+    and warnings of the one-line summary after a run; `study`: `simshear study` runs it."""
 
     name: str
-    config: type
     program: Callable[[Any], Any]
     plan: Callable[[Any], ScenePlan]
-    analysis: AnalysisFacts = AnalysisFacts()
+    config: type | None = None
+    analysis: AnalysisFacts | None = None
     first_stage: str = "the first stage"
     loads: Callable[[str, list[str]], Any] = loads
     triggers: Callable[[dict[str, Any]], dict[str, Any]] = _stored_triggers
     summary: Callable[[Any], tuple[dict[str, str], list[str]]] | None = None
     study: bool = False
+
+    def __post_init__(self) -> None:
+        if self.config is None:
+            object.__setattr__(self, "config", MODELS[self.name])
+        if self.analysis is None:
+            object.__setattr__(self, "analysis", SHIPPED.get(self.name, AnalysisFacts()))
 
 
 _SCENES: dict[str, Scene] = {}

@@ -60,25 +60,21 @@ from simshear import measure
 from simshear.config import SimpleShearConfig
 from simshear.driver import Driver, ProgressFn
 from simshear.engine import Engine
-from simshear.scenes import facts
 from simshear.scenes.facts import BOTTOM, LEFT, RIGHT, TOP, height, side_angle, specimen_corners
 from simshear.scenes.preparation import (
-    PLACEMENT_COST_S,
     DeviceFrame,
     Preparation,
     contact_dict,
-    max_overlap_ratio,
+    contact_observables,
     start_rolling,
-    unbalanced_ratio,
 )
 from simshear.scenes.program import (
-    SPECIMEN_KEYS,
     ProgramMixin,
     SceneStateMixin,
     StrainStage,
     shear_status,
     shear_summary,
-    strain_outputs,
+    specimen_plan,
     stress_ratio,
 )
 from simshear.scenes.registry import Scene, ScenePlan, get
@@ -147,19 +143,13 @@ def specimen_observables(eng: Engine, cell: np.ndarray, area: float, circle_radi
     )
     rate = measure.circle_strain_rate(p.pos, p.vel, centre, R)
     pp = c["j"] >= 0
-    census = measure.contact_census(c["i"], c["j"], c["sliding"], p.n)
     row = {
         "stress": stress.sigma,
         "strain_rate": rate.strain_rate,
         "spin": rate.spin,
         "void_ratio": measure.void_ratio_polygon(p.pos, p.radius, cell).e,
         "circle_porosity": stress.porosity,
-        "contacts": census.contacts,
-        "wall_contacts": census.wall_contacts,
-        "coordination_number": census.coordination_number,
-        "sliding_fraction": census.sliding_fraction,
-        "unbalanced_force_ratio": unbalanced_ratio(eng, c),
-        "max_overlap_ratio": max_overlap_ratio(p.radius, c),
+        **contact_observables(eng, c),
         "wall_force": w.force.copy(),
         "wall_position": np.stack([w.p0, w.p1], axis=1),
         # the specimen's mean stress from the first moment of the wall contact forces (what the
@@ -225,16 +215,13 @@ class ShearTest(ProgramMixin):
     frame; `consolidate_once` is one trial), public for studies of the specimen
     (`scripts/preparation_study.py`); `driver` is the `Driver` that runs it (set by the driver)."""
 
-    timing_keys = ("prepare_s", "shear_s")
-    preparation_key = "prepare_s"
+    stage_key = "shear_s"
     state_class = SceneState
 
     def __init__(self, cfg: SimpleShearConfig, specimen: tuple[Engine, SceneState] | None = None):
         """`specimen`: a consolidated engine and its scene state (from `prepare`) to shear instead of
         preparing a new one, e.g. to shear one specimen at several settings (`simshear study`)."""
-        self.cfg = cfg
-        self.st = SceneState()
-        self.driver: Driver | None = None
+        super().__init__(cfg)
         self._specimen = specimen
         self.preparation = Preparation(self, DeviceFrame(cfg))
 
@@ -270,7 +257,7 @@ class ShearTest(ProgramMixin):
         return eng
 
     # -- stage 2 -------------------------------------------------------------------------------
-    def start_shear(self, eng: Engine) -> None:
+    def start_stage(self, eng: Engine) -> None:
         """Stage 2 begins: shearing friction, side walls rotating, the top wall on the servo and moving."""
         cfg = self.cfg
         sh = cfg.shear
@@ -329,19 +316,10 @@ class ShearStage(StrainStage):
 
     name = "shear"
     timing_key = "shear_s"
+    end_key = "shear.target_shear_strain"
     frame_format = "gamma={:g}"
-
-    def __init__(self, test: ShearTest):
-        super().__init__(test, test.cfg.shear.target_shear_strain)
-
-    def start(self, eng: Engine) -> None:
-        self.test.start_shear(eng)
-
-    def frame_strain(self) -> float:
-        return self.test.st.gamma
-
-    def where(self) -> str:
-        return f"gamma = {self.test.st.gamma:.4f}"
+    strain = frame_strain = "gamma"
+    strain_label = "gamma"
 
     def clock(self, eng: Engine) -> float:
         st = self.test.st
@@ -456,26 +434,9 @@ def plan(cfg: SimpleShearConfig) -> ScenePlan:
             f"top_velocity {sh.top_velocity:g} m/s differs from side_wall_rate x height "
             f"{sh.side_wall_rate * h:.4g} m/s: the top wall's ends drift along the side walls"
         )
-    records, frames = strain_outputs(sh.target_shear_strain, cfg.output)
-    return ScenePlan(
-        radius=np.asarray(sp.radii, dtype=np.float64),
-        mass_radii=list(sp.radii),
-        n_particles=sp.n_particles,
-        stages=[
-            {
-                "name": "preparation and consolidation",
-                "time_s": cfg.consolidation.max_time,
-                "bound": "at most",
-            },
-            {"name": "shear", "time_s": sh.target_shear_strain / rate, "bound": "about"},
-        ],
-        records=records,
-        frames=frames,
-        keys=dict(SPECIMEN_KEYS),
-        notes=notes,
-        repeats=sp.max_preparation_trials - 1,
-        extra_wall_s=sp.max_preparation_trials * sp.n_particles * PLACEMENT_COST_S,
-    )
+    shear = {"name": "shear", "time_s": sh.target_shear_strain / rate, "bound": "about"}
+    trials = sp.max_preparation_trials
+    return specimen_plan(cfg, sh.target_shear_strain, cfg.consolidation.max_time, [shear], notes, trials)
 
 
 def _triggers(tree: dict[str, Any]) -> dict[str, Any]:
@@ -493,10 +454,8 @@ def _triggers(tree: dict[str, Any]) -> dict[str, Any]:
 
 SCENE = Scene(
     name="simple_shear",
-    config=SimpleShearConfig,
     program=ShearTest,
     plan=plan,
-    analysis=facts.SHIPPED["simple_shear"],
     first_stage="the shear stage",
     triggers=_triggers,
     summary=shear_summary,
