@@ -237,57 +237,45 @@ def _analyze(parts, runs, out, strains, bins, region, fmt) -> None:
         typer.echo(line)
 
 
-@app.command()
-def analyze(
-    runs: RunsArg,
-    out: OutOpt = None,
-    strains: StrainsOpt = "0,0.04,0.09,0.13",
-    bins: BinsOpt = 10.0,
-    region: RegionOpt = "circle",
-    fmt: FormatOpt = None,
-) -> None:
+def _analysis_command(name: str, parts: tuple[str, ...], doc: str) -> None:
+    """Register the command `name`: the analysis `parts` of run files or a sweep directory (one
+    signature for the four analysis commands)."""
+
+    def command(
+        runs: RunsArg,
+        out: OutOpt = None,
+        strains: StrainsOpt = "0,0.04,0.09,0.13",
+        bins: BinsOpt = 10.0,
+        region: RegionOpt = "circle",
+        fmt: FormatOpt = None,
+    ) -> None:
+        _analyze(parts, runs, out, strains, bins, region, fmt)
+
+    command.__doc__ = doc
+    app.command(name)(command)
+
+
+_analysis_command(
+    "analyze",
+    ("series", "fabric", "qp", "dilatancy"),
     """The paper's whole analysis: series.csv, summary.json and Figs 4, 5, 7-13; runs that differ only in
-    seed (and name) also get an ensemble section: mean +- standard error and the paper's findings."""
-    _analyze(("series", "fabric", "qp", "dilatancy"), runs, out, strains, bins, region, fmt)
-
-
-@app.command()
-def fabric(
-    runs: RunsArg,
-    out: OutOpt = None,
-    strains: StrainsOpt = "0,0.04,0.09,0.13",
-    bins: BinsOpt = 10.0,
-    region: RegionOpt = "circle",
-    fmt: FormatOpt = None,
-) -> None:
-    """Contact-normal and contact-force distributions, Fourier fits and rose diagrams (Figs 7-11)."""
-    _analyze(("series", "fabric"), runs, out, strains, bins, region, fmt)
-
-
-@app.command()
-def qp(
-    runs: RunsArg,
-    out: OutOpt = None,
-    strains: StrainsOpt = "0,0.04,0.09,0.13",
-    bins: BinsOpt = 10.0,
-    region: RegionOpt = "circle",
-    fmt: FormatOpt = None,
-) -> None:
-    """The stress-force-fabric decomposition of q/p: measured vs Eq 14 vs Eq 16 (Fig 12)."""
-    _analyze(("series", "qp"), runs, out, strains, bins, region, fmt)
-
-
-@app.command()
-def dilatancy(
-    runs: RunsArg,
-    out: OutOpt = None,
-    strains: StrainsOpt = "0,0.04,0.09,0.13",
-    bins: BinsOpt = 10.0,
-    region: RegionOpt = "circle",
-    fmt: FormatOpt = None,
-) -> None:
-    """Stress-dilatancy: d eps_v / d eps_s against q/p beside Eq 21 and Taylor's Eq 22 (Fig 13)."""
-    _analyze(("series", "dilatancy"), runs, out, strains, bins, region, fmt)
+    seed (and name) also get an ensemble section: mean +- standard error and the paper's findings.""",
+)
+_analysis_command(
+    "fabric",
+    ("series", "fabric"),
+    "Contact-normal and contact-force distributions, Fourier fits and rose diagrams (Figs 7-11).",
+)
+_analysis_command(
+    "qp",
+    ("series", "qp"),
+    "The stress-force-fabric decomposition of q/p: measured vs Eq 14 vs Eq 16 (Fig 12).",
+)
+_analysis_command(
+    "dilatancy",
+    ("series", "dilatancy"),
+    "Stress-dilatancy: d eps_v / d eps_s against q/p beside Eq 21 and Taylor's Eq 22 (Fig 13).",
+)
 
 
 JobsOpt = Annotated[

@@ -240,12 +240,36 @@ def densest_void_ratio(radii: list[float]) -> float:
     return (1.0 - density) / density
 
 
-class Specimen(Strict):
-    width: Positive = Field(0.16, description="inner width of the frame [m]")
+class DiskMix(Strict):
+    """The disks of a specimen: their radii and how many of each (the paper's 25:15:8 by number)."""
+
     radii: list[Positive] = Field([0.003, 0.004, 0.005], min_length=1, description="disk radii [m]")
     counts: list[Annotated[int, Field(gt=0)]] = Field(
         [243, 146, 78], min_length=1, description="number of disks of each radius [-]"
     )
+
+    @model_validator(mode="after")
+    def _lengths_match(self):
+        if len(self.radii) != len(self.counts):
+            raise ValueError(
+                f"radii has {len(self.radii)} entries but counts has {len(self.counts)}; "
+                "they must have the same length"
+            )
+        return self
+
+    @property
+    def n_particles(self) -> int:
+        return int(sum(self.counts))
+
+    @property
+    def solid_area(self) -> float:
+        """Area of all disks [m^2]."""
+        return float(sum(c * math.pi * r * r for r, c in zip(self.radii, self.counts, strict=True)))
+
+
+class VoidRatioTarget(Strict):
+    """The void ratio a specimen's preparation must meet, by trials of its preparation friction."""
+
     void_ratio: float = Field(
         0.22, gt=0.0, lt=3.0, description="target void ratio after consolidation, void/solid area [-]"
     )
@@ -258,6 +282,16 @@ class Specimen(Strict):
         le=50,
         description="trials of the preparation (friction) iteration that meets the void ratio",
     )
+
+
+class FrameWidth(Strict):
+    width: Positive = Field(0.16, description="inner width of the frame [m]")
+
+
+class Specimen(VoidRatioTarget, DiskMix, FrameWidth):
+    """The specimen in the device's frame (the order of its keys: width, the mix, the target, the
+    preparation; see `SpecimenConfig` on the bases' order)."""
+
     preparation: Literal["oedometric", "deposition", "radius_expansion"] = Field(
         "oedometric",
         description="how the specimen is made before consolidation: 'oedometric': frictionless growth to a "
@@ -280,24 +314,6 @@ class Specimen(Strict):
         description="speed limit of the top wall while it compresses the gas one-dimensionally (the servo "
         "slows it as the stress nears the target) [m/s]",
     )
-
-    @model_validator(mode="after")
-    def _lengths_match(self) -> Specimen:
-        if len(self.radii) != len(self.counts):
-            raise ValueError(
-                f"radii has {len(self.radii)} entries but counts has {len(self.counts)}; "
-                "they must have the same length"
-            )
-        return self
-
-    @property
-    def n_particles(self) -> int:
-        return int(sum(self.counts))
-
-    @property
-    def solid_area(self) -> float:
-        """Area of all disks [m^2]."""
-        return float(sum(c * math.pi * r * r for r, c in zip(self.radii, self.counts, strict=True)))
 
     @property
     def height(self) -> float:
@@ -363,17 +379,20 @@ class Measurement(Strict):
 
 
 class ShearOutput(Strict):
+    """The records and frames of a test stage on a strain clock: the shear strain of a shear, the
+    axial strain of the biaxial compression."""
+
     series_interval: float = Field(
-        1.0e-3, gt=0.0, le=0.1, description="record the observables every this much shear strain [-]"
+        1.0e-3, gt=0.0, le=0.1, description="record the observables every this much strain of the test [-]"
     )
     frame_interval: float = Field(
         0.01,
         gt=0.0,
         le=1.0,
-        description="write a full frame (particles and contacts) every this much strain [-]",
+        description="write a full frame (particles and contacts) every this much strain of the test [-]",
     )
     frame_strains: list[Annotated[float, Field(ge=0.0)]] = Field(
-        [0.0, 0.04, 0.09, 0.13], description="write a frame exactly at each of these shear strains [-]"
+        [0.0, 0.04, 0.09, 0.13], description="write a frame exactly at each of these strains of the test [-]"
     )
     checkpoint_interval: Positive = Field(
         30.0, description="write a checkpoint at least this often while running [s of wall time]"
@@ -512,21 +531,6 @@ class Compression(Strict):
     )
 
 
-class BiaxialOutput(ShearOutput):
-    series_interval: float = Field(
-        1.0e-3, gt=0.0, le=0.1, description="record the observables every this much axial strain [-]"
-    )
-    frame_interval: float = Field(
-        0.01,
-        gt=0.0,
-        le=1.0,
-        description="write a full frame (particles and contacts) every this much axial strain [-]",
-    )
-    frame_strains: list[Annotated[float, Field(ge=0.0)]] = Field(
-        [0.0, 0.04, 0.09, 0.13], description="write a frame exactly at each of these axial strains [-]"
-    )
-
-
 class _CompressionStage(Strict):
     compression: Compression = Compression()
 
@@ -538,7 +542,6 @@ class BiaxialConfig(SpecimenRecords, _CompressionStage, SpecimenConfig):
 
     scene: Literal["biaxial"]
     name: str = Field("biaxial", description="run label (" + NAME_RULE + ")")
-    output: BiaxialOutput = BiaxialOutput()
 
     def stage_target(self) -> tuple[str, float, str]:
         return (
@@ -552,30 +555,21 @@ class BiaxialConfig(SpecimenRecords, _CompressionStage, SpecimenConfig):
 # periodic_shear scene
 
 
-class CellSpecimen(Strict):
-    """The disks of a periodic cell and how they are made: placed at random in a tall cell, grown to a
-    gas, compressed one-dimensionally by the height servo at a compaction friction found by bracketing
-    to meet the void ratio (as the device's 'oedometric' preparation, without walls)."""
-
-    radii: list[Positive] = Field([0.003, 0.004, 0.005], min_length=1, description="disk radii [m]")
-    counts: list[Annotated[int, Field(gt=0)]] = Field(
-        [243, 146, 78], min_length=1, description="number of disks of each radius, per copy [-]"
-    )
+class CellShape(Strict):
     copies: int = Field(
         1, ge=1, le=1000, description="the mix repeated this many times: N = copies x sum(counts) [-]"
     )
     aspect_ratio: float = Field(
         1.0, ge=0.25, le=4.0, description="width over height of the consolidated cell (the width stays) [-]"
     )
-    void_ratio: float = Field(
-        0.22, gt=0.0, lt=3.0, description="target void ratio after consolidation, void/solid area [-]"
-    )
-    void_ratio_tolerance: float = Field(
-        0.005, gt=0.0, le=0.1, description="allowed |e - target| after consolidation [-]"
-    )
-    max_preparation_trials: int = Field(
-        12, ge=1, le=50, description="trials of the compaction friction that meets the void ratio"
-    )
+
+
+class CellSpecimen(VoidRatioTarget, CellShape, DiskMix):
+    """The disks of a periodic cell and how they are made: placed at random in a tall cell, grown to a
+    gas, compressed one-dimensionally by the height servo at a compaction friction found by bracketing
+    to meet the void ratio (as the device's 'oedometric' preparation, without walls). `counts` are per
+    copy of the mix."""
+
     gas_area_fraction: float = Field(
         0.6, ge=0.2, le=0.75, description="area fraction of the gas the compaction starts from [-]"
     )
@@ -585,25 +579,14 @@ class CellSpecimen(Strict):
         description="largest strain rate of the cell height while it compresses the gas [1/s]",
     )
 
-    @model_validator(mode="after")
-    def _lengths_match(self) -> CellSpecimen:
-        if len(self.radii) != len(self.counts):
-            raise ValueError(
-                f"radii has {len(self.radii)} entries but counts has {len(self.counts)}; "
-                "they must have the same length"
-            )
-        return self
-
     @property
     def n_particles(self) -> int:
-        return int(sum(self.counts)) * self.copies
+        return super().n_particles * self.copies
 
     @property
     def solid_area(self) -> float:
         """Area of all disks [m^2]."""
-        return self.copies * float(
-            sum(c * math.pi * r * r for r, c in zip(self.radii, self.counts, strict=True))
-        )
+        return self.copies * super().solid_area
 
     @property
     def width(self) -> float:
