@@ -24,11 +24,15 @@ import multiprocessing as mp
 import os
 import queue
 import signal
+import sys
 import threading
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import Progress as RichProgress
 
 from simshear.errors import ConfigError, Interrupted
 
@@ -355,8 +359,6 @@ class Progress:
     `lines`, one line per finished run on stderr. Use as `on_event` of `execute`."""
 
     def __init__(self, total: int, what: str = "sweep", enabled: bool = True, lines: bool = False):
-        import sys
-
         self.total = total
         self.what = what
         self.live = enabled and sys.stderr.isatty()
@@ -368,15 +370,6 @@ class Progress:
 
     def __enter__(self):
         if self.live:
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                TextColumn,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-            from rich.progress import Progress as RichProgress
-
             self.bar = RichProgress(
                 TextColumn(self.what),
                 BarColumn(),
@@ -397,8 +390,6 @@ class Progress:
         return False
 
     def __call__(self, kind: str, key: str, detail: Any) -> None:
-        import sys
-
         if kind == "start":
             self.running.add(key)
         else:

@@ -11,7 +11,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from simshear.config import Numerics
+from simshear.engine import Engine
 from simshear.errors import ConfigError
+from simshear.scenes.registry import for_config
+from simshear.state import Particles
 
 #: the most rows of the series and frames a run may write (the paper's test writes 151 rows and 19
 #: frames; 1e-9 in output.series_interval would ask for 1.5e8 rows, gigabytes of file)
@@ -72,9 +75,6 @@ def critical_timestep(
     """The engine's stability limit for disks of these radii (N,) [m] and density [kg/m^3] with these
     contact stiffnesses [N/m] (`Material.contact_stiffness`) and rolling stiffness factor beta_r [-],
     fixed (N,) bool excluded: the number the engine will compute (`Engine.stability_limit`) [s]."""
-    from simshear.engine import Engine
-    from simshear.state import Particles
-
     r = np.asarray(radius, dtype=np.float64)
     disks = Particles.from_disks(np.zeros((r.size, 2)), r, density, fixed=fixed)
     return Engine.stability_limit(
@@ -148,8 +148,6 @@ def plan(cfg) -> Plan:
     memory and wall time worked out here); raises ConfigError for what it cannot do (an explicit
     timestep above the stability limit, more records or frames than the budget, more memory than the
     machine has)."""
-    from simshear.scenes.registry import for_config
-
     sp = for_config(cfg).plan(cfg)
     stiff = cfg.material.contact_stiffness()
     beta_r = cfg.material.rolling_parameters().get("beta_r", 0.0)

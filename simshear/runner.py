@@ -13,10 +13,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+from simshear.analysis.inertial import run_inertial_number
+from simshear.analysis.tensors import mean_stress
 from simshear.core import NumericalError
-from simshear.driver import in_config_terms
+from simshear.driver import Driver, in_config_terms
 from simshear.errors import ConfigError, SimshearError
+from simshear.io.hdf5 import read_run, run_lock
+from simshear.plan import plan
+from simshear.scenes.registry import for_config, get
 
 
 @dataclass
@@ -55,8 +61,6 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
             self.bar = Progress(
                 TextColumn("{task.fields[stage]}"),
                 BarColumn(),
@@ -100,9 +104,6 @@ def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False) -> 
     `out` is locked for the whole run (`simshear.io.hdf5.run_lock`: a second writer is refused); an
     existing run file there is refused unless `overwrite`, and then kept until the new run's first
     flush."""
-    from simshear.io.hdf5 import run_lock
-    from simshear.plan import plan
-
     plan(cfg)  # refuses what cannot run (timestep, budgets, memory) before anything is written
     try:
         with run_lock(out):
@@ -115,9 +116,6 @@ def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False) -> 
 
 
 def _run_config(cfg, out: Path, quiet: bool, overwrite: bool) -> RunSummary:
-    from simshear.driver import Driver
-    from simshear.scenes.registry import for_config
-
     t0 = wallclock.perf_counter()
     scene = for_config(cfg)
     with _Progress(not quiet) as progress:
@@ -129,10 +127,6 @@ def _run_config(cfg, out: Path, quiet: bool, overwrite: bool) -> RunSummary:
 def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -> RunSummary:
     """Continue the interrupted or failed run in `out` from its last checkpoint (any registered
     scene); `overrides` may change numerics.* only."""
-    from simshear.driver import Driver
-    from simshear.io.hdf5 import run_lock
-    from simshear.scenes.registry import get
-
     t0 = wallclock.perf_counter()
     out = Path(out)
     with run_lock(out), _Progress(not quiet) as progress:
@@ -148,11 +142,6 @@ def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -
 
 def _shear_inertial_number(out: Path) -> dict[str, Any]:
     """Inertial number of the shear stage from the run file's series (see analysis.report)."""
-    from simshear.analysis.report import run_inertial_number
-    from simshear.analysis.tensors import mean_stress
-    from simshear.errors import SimshearError
-    from simshear.io.hdf5 import read_run
-
     try:
         run = read_run(out)
         s = run.series
@@ -164,8 +153,6 @@ def _shear_inertial_number(out: Path) -> dict[str, Any]:
 def _fabric_warning(out: Path) -> list[str]:
     """A warning when the recorded contact-normal anisotropy exceeds 1 (no distribution does: the
     Fourier fit had too few contacts, e.g. a specimen barely loaded; see analysis.report)."""
-    from simshear.io.hdf5 import read_run
-
     try:
         s = read_run(out).series
         a = np.asarray(s["fabric_circle"])[:, 0]

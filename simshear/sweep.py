@@ -437,17 +437,6 @@ def write_runs_csv(plan: SweepPlan, states: list[RunState] | None = None) -> Pat
     return path
 
 
-def read_runs_csv(path: str | Path) -> list[dict[str, str]]:
-    """The rows of a runs.csv (RunFileError if there is none)."""
-    path = Path(path)
-    if not path.is_file():
-        raise RunFileError(
-            f"{path}: no such file; a sweep directory holds a runs.csv (simshear sweep ... -o DIR)"
-        )
-    with path.open(newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 # ---------------------------------------------------------------------------------------------
 # What to do
 

@@ -1,6 +1,14 @@
-"""The architecture's rules, checked on the source (issue 11): the layers stay apart, the contact law is
-applied in one pair sweep and one wall sweep, and functions stay short enough to read.
+"""The architecture's rules, checked on the source (issues 11 and 20): the layers stay apart, the contact
+law is applied in one pair sweep and one wall sweep, and functions stay short enough to read.
 
+- the layers of README "Architecture" (`LAYERS`, lowest first) import only what `ALLOWED` lists for
+  them: no upward import (a test plants one in a copy of the package and sees it refused); an import
+  under `if TYPE_CHECKING:` is a type, not a dependency, and is not counted;
+- imports inside functions only where they keep an optional dependency optional (`OPTIONAL`), and in
+  the command line (`cli.py`), which imports each command's library when the command runs, so that
+  `simshear analyze`, `render` and `export` never load numba (checked by running `analyze`) and the
+  start-up window in which SIGTERM is answered by a plain exit stays short;
+- no module imports a private name (`_x`) of another;
 - `simshear.core` and `simshear.scenes` import nothing from `simshear.analysis` (the analysis reads run
   files; what a scene measures while it runs lives in `simshear.measure`);
 - the pair law (`contacts.pair_contact`) is called only by `pairs.pair_sweep`, the wall law
@@ -15,12 +23,58 @@ from __future__ import annotations
 
 import ast
 import re
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "simshear"
 SOURCES = sorted(PKG.rglob("*.py"))
+
+#: the layers of README "Architecture", lowest first: name -> the modules in it (a module belongs to the
+#: layer of its longest matching prefix; `simshear` alone is the package's version)
+LAYERS = {
+    "base": ("simshear", "simshear.errors", "simshear.directions"),
+    "core": ("simshear.core",),
+    "arrays": ("simshear.state", "simshear.specimen", "simshear.measure"),
+    "engine": ("simshear.engine",),
+    "config": ("simshear.config",),
+    "descriptions": ("simshear.scenes.registry", "simshear.scenes.facts"),
+    "io": ("simshear.io",),
+    "driver": ("simshear.driver",),
+    "scenes": ("simshear.scenes",),
+    "pictures": ("simshear.render",),
+    "analysis": ("simshear.analysis",),
+    "commands": (
+        "simshear.runner",
+        "simshear.plan",
+        "simshear.executors",
+        "simshear.sweep",
+        "simshear.study",
+        "simshear.cli",
+        "simshear.__main__",
+    ),
+}
+_BELOW_DRIVER = {"base", "core", "arrays", "engine", "config", "io"}
+#: what each layer may import (its own layer always)
+ALLOWED = {
+    "base": set(),
+    "core": {"base"},
+    "arrays": {"base"},
+    "engine": {"base", "core", "arrays"},
+    "config": {"base"},
+    "descriptions": {"base", "config"},
+    "io": {"base", "config", "descriptions"},
+    "driver": _BELOW_DRIVER,
+    "scenes": _BELOW_DRIVER | {"descriptions", "driver"},
+    "pictures": {"base", "config", "descriptions", "io"},
+    "analysis": {"base", "arrays", "config", "descriptions", "io", "pictures"},
+    "commands": set(LAYERS) - {"commands"},
+}
+#: the optional dependencies (extras) that a function may import where it needs them
+OPTIONAL = ("dask", "vtkmodules", "gsd", "imageio", "imageio_ffmpeg")
 
 
 def _tree(path: Path) -> ast.Module:
@@ -35,6 +89,130 @@ def _imports(tree: ast.Module) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module:
             out.add(node.module)
     return out
+
+
+def _module_name(root: Path, path: Path) -> str:
+    parts = path.relative_to(root.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _layer(module: str) -> str:
+    """The layer of a module of simshear (its longest matching prefix in LAYERS)."""
+    best, depth = None, -1
+    for name, prefixes in LAYERS.items():
+        for p in prefixes:
+            if (module == p or module.startswith(p + ".")) and p.count(".") > depth:
+                best, depth = name, p.count(".")
+    if best is None:
+        raise AssertionError(f"{module}: in no layer of LAYERS; add it to the table (and README)")
+    return best
+
+
+def _runtime_imports(tree: ast.Module, root: Path):
+    """(line, imported simshear module, in a function) of every import that runs, with `from a import b`
+    resolved to a.b where b is a module; the bodies of `if TYPE_CHECKING:` are skipped."""
+
+    def target(base: str, name: str) -> str:
+        sub = f"{base}.{name}"
+        path = root.parent / Path(*sub.split("."))
+        return sub if path.with_suffix(".py").exists() or (path / "__init__.py").exists() else base
+
+    out = []
+
+    def visit(node, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and ast.unparse(child.test) == "TYPE_CHECKING":
+                for other in child.orelse:
+                    visit(other, in_function)
+                continue
+            inner = in_function or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef)
+            if isinstance(child, ast.Import):
+                out.extend((child.lineno, a.name, in_function) for a in child.names)
+            elif isinstance(child, ast.ImportFrom) and child.module and not child.level:
+                out.extend(
+                    (child.lineno, target(child.module, a.name), in_function, a.name) for a in child.names
+                )
+            visit(child, inner)
+
+    visit(tree, False)
+    return [(x[0], x[1], x[2], x[3] if len(x) > 3 else "") for x in out]
+
+
+def layer_violations(root: Path = PKG) -> list[str]:
+    """Every import of a simshear module that its layer may not make (`ALLOWED`), as text."""
+    bad = []
+    for path in sorted(root.rglob("*.py")):
+        mod = _module_name(root, path)
+        layer = _layer(mod)
+        for line, imported, _, _ in _runtime_imports(_tree(path), root):
+            if imported != "simshear" and not imported.startswith("simshear."):
+                continue
+            to = _layer(imported)
+            if to != layer and to not in ALLOWED[layer]:
+                bad.append(f"{path.relative_to(root)}:{line}: {mod} ({layer}) imports {imported} ({to})")
+    return bad
+
+
+def test_every_import_follows_the_layer_table():
+    assert not layer_violations()
+
+
+def test_an_upward_import_planted_in_a_copy_of_the_package_is_refused(tmp_path):
+    copy = tmp_path / "simshear"
+    shutil.copytree(PKG, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    engine = copy / "engine.py"
+    engine.write_text(engine.read_text() + "\nfrom simshear.driver import Driver  # planted\n")
+    report = copy / "analysis" / "report.py"
+    report.write_text(report.read_text() + "\n\ndef planted():\n    import simshear.scenes.simple_shear\n")
+    found = layer_violations(copy)
+    assert len(found) == 2, found
+    assert any("simshear.engine (engine) imports simshear.driver (driver)" in f for f in found)
+    assert any(
+        "simshear.analysis.report (analysis) imports simshear.scenes.simple_shear (scenes)" in f
+        for f in found
+    )
+
+
+def test_imports_inside_functions_keep_optional_dependencies_optional():
+    bad = []
+    for path in SOURCES:
+        in_cli = path.name == "cli.py" and path.parent == PKG
+        for line, imported, in_function, _ in _runtime_imports(_tree(path), PKG):
+            if not in_function or imported.split(".")[0] in OPTIONAL:
+                continue
+            if in_cli and imported.startswith("simshear"):
+                continue
+            bad.append(f"{path.relative_to(PKG)}:{line}: {imported}")
+    assert not bad
+
+
+def test_no_module_imports_a_private_name_of_another():
+    bad = [
+        f"{p.relative_to(PKG)}:{line}: {imported}.{name}"
+        for p in SOURCES
+        for line, imported, _, name in _runtime_imports(_tree(p), PKG)
+        if name.startswith("_") and not name.startswith("__") and imported.startswith("simshear")
+    ]
+    assert not bad
+
+
+def test_the_analysis_imports_no_numba_nor_the_engine(tiny_run, tmp_path):
+    # `simshear analyze` of a run, in a fresh interpreter: neither numba nor the engine is loaded
+    code = (
+        "import sys; from simshear.cli import main; "
+        f"rc = main(['analyze', {str(tiny_run)!r}, '-o', {str(tmp_path / 'an')!r}]); "
+        "print(rc, 'numba' in sys.modules, 'simshear.engine' in sys.modules, 'simshear.driver' in sys.modules)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[-4:] == ["0", "False", "False", "False"], r.stdout
+    imported = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", "import simshear.analysis.report"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert "numba" not in imported.stderr and "simshear.engine" not in imported.stderr
 
 
 def _is_kernel(fn: ast.FunctionDef) -> bool:

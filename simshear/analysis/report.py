@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from simshear.analysis import run_figures
 from simshear.analysis.ensemble import Ensemble, ensemble_statistics, group_realisations, write_ensemble
 from simshear.analysis.fabric import FabricResult
 from simshear.analysis.inertial import QUASI_STATIC_I, inertial_number, run_inertial_number
@@ -348,10 +349,7 @@ def write_figures(
     analyses: list[RunAnalysis], out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
 ) -> list[Path]:
     """Write the figures of ``parts`` for the runs that support them; returns the paths
-    (:func:`simshear.analysis.run_figures.write_figures`; matplotlib is imported only here, so that
-    reading and summarising a run stays light)."""
-    from simshear.analysis import run_figures
-
+    (:func:`simshear.analysis.run_figures.write_figures`)."""
     return run_figures.write_figures(analyses, out, formats, parts)
 
 
@@ -359,8 +357,6 @@ def write_ensemble_figures(
     ens: Ensemble, out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
 ) -> list[Path]:
     """The band figures of an ensemble (:func:`simshear.analysis.run_figures.write_ensemble_figures`)."""
-    from simshear.analysis import run_figures
-
     return run_figures.write_ensemble_figures(ens, out, formats, parts)
 
 

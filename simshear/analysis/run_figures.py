@@ -27,6 +27,7 @@ from simshear.analysis import figures as F
 from simshear.analysis.ensemble import Ensemble
 from simshear.analysis.options import PARTS
 from simshear.analysis.spec import analysis_spec
+from simshear.render import specimen_pictures
 
 __all__ = ["FIGURE_DPI", "write_ensemble_figures", "write_figures"]
 
@@ -258,8 +259,6 @@ _OVERLAID = {
 
 def _run_figures(ra, d: Path, formats: Sequence[str], parts: Sequence[str], several: bool) -> list[Path]:
     """One run's own figures (and specimen pictures) in ``d``; with ``several``, not the overlaid ones."""
-    from simshear.render import specimen_pictures
-
     paths: list[Path] = []
     for stem in analysis_spec(ra.scene).figures_of(parts):
         if stem in _ALL_RUNS or (several and stem in _OVERLAID):

@@ -12,6 +12,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+import h5py
 import numpy as np
 
 from simshear.analysis.fabric import FabricResult, analyse_fabric
@@ -101,8 +102,6 @@ def run_status(run: Run) -> dict[str, Any]:
 
 def frame_times(run: Run) -> np.ndarray:
     """Time [s] of each frame (n_frames,); empty for a file without frames."""
-    import h5py
-
     with h5py.File(run.path, "r") as f:
         return f["particles/all/position/time"][()] if "particles/all/position" in f else np.zeros(0)
 

@@ -29,11 +29,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import matplotlib
 
-from simshear.errors import RunFileError
+matplotlib.use("Agg")  # files only, whatever the environment's display
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
-__all__ = ["QUANTITIES", "SweepAnalysis", "analyze_sweep", "ensemble_stats", "swept_keys"]
+from simshear.analysis.report import PARTS, analyze_runs  # noqa: E402
+from simshear.errors import RunFileError  # noqa: E402
+
+__all__ = ["QUANTITIES", "SweepAnalysis", "analyze_sweep", "ensemble_stats", "read_runs_csv", "swept_keys"]
 
 #: summary scalars drawn against each swept key: (runs.csv column, axis label)
 QUANTITIES = (
@@ -53,6 +58,17 @@ QUANTITIES = (
 #: the runs.csv column that follows the swept keys
 _AFTER_KEYS = "status"
 REALISATION_KEY = "seed"
+
+
+def read_runs_csv(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a runs.csv (RunFileError if there is none)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RunFileError(
+            f"{path}: no such file; a sweep directory holds a runs.csv (simshear sweep ... -o DIR)"
+        )
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def swept_keys(header: Sequence[str]) -> list[str]:
@@ -137,8 +153,6 @@ def analyze_sweep(
     `directory/analysis`; layout in the module docstring). `overlay`: also analyse the complete runs
     together with `simshear.analysis.report.analyze_runs` (with `parts` and `options`: strains, bins,
     region) into `out/runs`. Raises RunFileError (exit 4) without a runs.csv."""
-    from simshear.sweep import read_runs_csv
-
     directory = Path(directory)
     rows = read_runs_csv(directory / "runs.csv")
     if not rows:
@@ -158,8 +172,6 @@ def analyze_sweep(
     res = SweepAnalysis(directory, out, keys, stats, counts, files)
     complete = [directory / f"{r['hash']}.h5" for r in rows if r["status"] == "complete"]
     if overlay and complete:
-        from simshear.analysis.report import PARTS, analyze_runs
-
         res.runs = analyze_runs(complete, out / "runs", parts=parts or PARTS, formats=formats, **options)
         res.files.extend(res.runs.files)
     (out / "sweep.json").write_text(
@@ -187,11 +199,6 @@ def _write_stats(stats, keys, quantities, path: Path) -> Path:
 
 def _plot_against(stats, key: str, keys: list[str], quantities: list[str], out: Path, formats) -> Path:
     """One panel per quantity against `key`: mean +- standard error, a line per setting of the others."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     labels = dict(QUANTITIES)
     others = [k for k in keys if k != key]
     xs_text = list(dict.fromkeys(d[key] for d in stats))

@@ -41,6 +41,7 @@ import h5py
 import numpy as np
 
 from simshear import __version__
+from simshear.config import loads
 from simshear.errors import RunFileError, UsageError
 
 SCHEMA_VERSION = 1
@@ -533,8 +534,6 @@ class Run:
 
     @property
     def config(self):
-        from simshear.config import loads
-
         return loads(self.config_yaml)
 
 
