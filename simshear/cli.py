@@ -334,8 +334,10 @@ def study(
         ),
     ] = None,
     dask: DaskOpt = None,
+    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="run failed runs again")] = False,
 ) -> None:
-    """Error against run time: run the scene at ladders of accuracy knobs against a reference run."""
+    """Error against run time: run the scene at ladders of accuracy knobs against a reference run (a
+    sweep of its settings in DIR/runs: a rerun does only what is missing, resuming interrupted runs)."""
     from simshear.study import run_study
 
     result = run_study(
@@ -346,6 +348,7 @@ def study(
         quiet=quiet,
         replicas=replicas,
         executor=_executor(jobs if jobs is not None or dask else 1, dask),
+        retry_failed=retry_failed,
     )
     for line in result.lines():
         typer.echo(line)

@@ -16,10 +16,11 @@ Scenes:
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_args
+from typing import Annotated, Any, ClassVar, Literal, get_args
 
 import yaml
 from pydantic import (
@@ -55,9 +56,20 @@ def _plain_name(value: str) -> str:
 class Strict(BaseModel):
     """Every model: unknown keys refused, no NaN or infinity, and strict types. A config is a
     scientific record: `width: "0.06"`, `friction: true` or `seed: 1.5` are refused rather than
-    coerced; an integer is accepted where a float belongs (`normal_stress: 130000`)."""
+    coerced; an integer is accepted where a float belongs (`normal_stress: 130000`). The optional
+    sections named in `_optional` are left out of a dump while they are None, so that a config without
+    them dumps (and hashes) as it did before they existed."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True, strict=True)
+    _optional: ClassVar[tuple[str, ...]] = ()
+
+    @model_serializer(mode="wrap")
+    def _without_absent_sections(self, handler):
+        out = handler(self)
+        for key in self._optional:
+            if getattr(self, key) is None:
+                out.pop(key, None)
+        return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -163,14 +175,7 @@ class Material(Damping, WallContacts, ParticleContacts):
         None,
         description="rolling resistance (a section: friction, stiffness_factor, wall_friction); none when omitted",
     )
-
-    @model_serializer(mode="wrap")
-    def _without_rolling_off(self, handler):
-        # a config without rolling resistance dumps (and hashes) as it did before the key existed
-        out = handler(self)
-        if self.rolling is None:
-            out.pop("rolling", None)
-        return out
+    _optional: ClassVar[tuple[str, ...]] = ("rolling",)
 
     def rolling_parameters(self) -> dict[str, float]:
         """The Engine's rolling arguments (beta_r, mur_pp, mur_pw; empty without rolling resistance)."""
@@ -498,9 +503,75 @@ class _ShearStage(Strict):
     shear: Shear = Shear()
 
 
+class PreparedWith(Strict):
+    """The values a shared specimen is prepared and consolidated with in place of the run's own; the
+    run shears it with its own (masses scaled to its density; its local damping and numerics)."""
+
+    density: Positive = Field(description="particle density of the preparation [kg/m^3]")
+    local_damping: float = Field(
+        ge=0.0, lt=1.0, description="local damping coefficient of the preparation, in [0, 1) [-]"
+    )
+    numerics: Numerics = Field(description="the preparation's numerics")
+
+
+class StudyStart(Strict):
+    """How a run of `simshear study` starts (the study sets it; any run may): from a shared specimen and
+    as one of its realisations. A shared specimen is the one the config makes with `prepared_with` in
+    place of its density, local damping and numerics, so that the runs of a study's settings shear the
+    same specimen (made once, kept in `specimens/` beside the run file); realisation `replica` k >= 1
+    has the consolidated specimen's velocities perturbed by `perturbation` RMS per component, seeded by
+    k (invisible in any output, but the chaotic dynamics makes it another realisation)."""
+
+    prepared_with: PreparedWith | None = Field(
+        None, description="prepare the specimen with these values (a shared specimen); none: the run's own"
+    )
+    replica: int = Field(
+        0, ge=0, le=1_000_000, description="realisation: 0 as prepared, k >= 1 perturbed (seeded by k) [-]"
+    )
+    perturbation: Positive = Field(
+        1.0e-7,
+        le=1.0,
+        description="RMS of a realisation's velocity perturbation per component [m/s]; the shear moves "
+        "walls at ~1e-2 m/s",
+    )
+    _optional: ClassVar[tuple[str, ...]] = ("prepared_with",)
+
+
 class SimpleShearConfig(SpecimenRecords, _ShearStage, SpecimenConfig):
     scene: Literal["simple_shear"]
     name: str = Field("simple_shear", description="run label (" + NAME_RULE + ")")
+    study: StudyStart | None = Field(
+        None, description="how a run of `simshear study` starts: a shared specimen, a realisation of it"
+    )
+    _optional: ClassVar[tuple[str, ...]] = ("study",)
+
+    #: the sections the preparation and consolidation read: a shared specimen is one per their values
+    PREPARATION: ClassVar[tuple[str, ...]] = (
+        "seed",
+        "specimen",
+        "walls",
+        "material",
+        "servo",
+        "consolidation",
+        "numerics",
+    )
+
+    def preparation_config(self) -> SimpleShearConfig:
+        """The config a shared specimen is made with (`study.prepared_with` in place of the run's
+        density, local damping and numerics; no `study`); the config itself without one."""
+        start = self.study.prepared_with if self.study is not None else None
+        if start is None:
+            return self
+        data = self.model_dump(mode="json")
+        data["material"].update(density=start.density, local_damping=start.local_damping)
+        data["numerics"] = start.numerics.model_dump(mode="json")
+        data.pop("study")
+        return validate(data)
+
+    def specimen_key(self) -> str:
+        """The hash of what the shared specimen depends on (`PREPARATION` of `preparation_config`)."""
+        data = self.preparation_config().model_dump(mode="json")
+        return _digest({k: data[k] for k in self.PREPARATION})
 
     def stage_target(self) -> tuple[str, float, str]:
         return "shear.target_shear_strain", self.shear.target_shear_strain, ""
@@ -1021,6 +1092,22 @@ def loads(text: str, overrides: list[str] | None = None) -> AnyConfig:
         raise ConfigError("expected a mapping of keys at the top level")
     apply_overrides(data, overrides or [])
     return validate(data)
+
+
+#: hex digits of a config's hash (`config_hash`)
+HASH_DIGITS = 12
+
+
+def _digest(data: Any) -> str:
+    return hashlib.sha256(yaml.safe_dump(data, sort_keys=True).encode()).hexdigest()[:HASH_DIGITS]
+
+
+def config_hash(cfg: BaseModel) -> str:
+    """Short hash (HASH_DIGITS hex digits of SHA-256) of a resolved config without its label `name`:
+    a run is a pure function of it (`simshear sweep` names its run files by it)."""
+    data = cfg.model_dump(mode="json")
+    data.pop("name", None)
+    return _digest(data)
 
 
 def dump(cfg: BaseModel) -> str:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import signal
-import threading
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -48,6 +47,7 @@ from simshear.core import NumericalError
 from simshear.engine import Engine, warmup
 from simshear.errors import ConfigError, Interrupted, RunFileError
 from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, read_checkpoint, read_run
+from simshear.signals import StopSignals
 
 if TYPE_CHECKING:
     from simshear.scenes.registry import Scene
@@ -408,6 +408,14 @@ class Driver:
         self.writer = RunWriter.create(self.out, dump(self.cfg), self.scene.name, overwrite=self.overwrite)
         return self._guarded(self._fresh)
 
+    def prepare_only(self) -> Engine:
+        """The program's preparation alone (no run file is written), with SIGINT and SIGTERM answered
+        as in a run (Interrupted within about a second): e.g. a study's shared specimen, made once before
+        the runs that shear it."""
+        with StopSignals(self._on_signal):
+            self.eng = self.program.prepare(self)
+        return self.eng
+
     def _fresh(self) -> None:
         eng = self.program.prepare(self)
         self.eng = eng
@@ -476,7 +484,7 @@ class Driver:
     # -- stops --------------------------------------------------------------------------------------
     def _guarded(self, body: Callable[[], None]) -> Program:
         """Run `body` with SIGINT/SIGTERM caught; on interrupt or failure mark the file."""
-        with _signals(self._on_signal):
+        with StopSignals(self._on_signal):
             try:
                 body()
             except Interrupted:
@@ -551,25 +559,3 @@ def _flatten(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[key] = np.asarray(v)
     return out
-
-
-class _signals:
-    """Route SIGINT and SIGTERM to a handler for the duration of a block."""
-
-    def __init__(self, handler):
-        self.handler = handler
-        self.saved: dict[int, Any] = {}
-
-    def __enter__(self):
-        # only the main thread may install handlers; a run in a worker thread (a dask worker runs its
-        # tasks in threads) is stopped by its worker process instead
-        if threading.current_thread() is not threading.main_thread():
-            return self
-        for s in (signal.SIGINT, signal.SIGTERM):
-            self.saved[s] = signal.signal(s, self.handler)
-        return self
-
-    def __exit__(self, *exc):
-        for s, h in self.saved.items():
-            signal.signal(s, h)
-        return False

@@ -25,7 +25,6 @@ import os
 import queue
 import signal
 import sys
-import threading
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, TextColumn, TimeElapsed
 from rich.progress import Progress as RichProgress
 
 from simshear.errors import ConfigError, Interrupted
+from simshear.signals import StopSignals
 
 EventFn = Callable[[str, str, Any], None]
 #: bound on worker processes: more than this on one machine is a typo, not a plan
@@ -80,28 +80,6 @@ def check_jobs(jobs: int) -> int:
     return int(jobs)
 
 
-class _StopFlag:
-    """SIGINT/SIGTERM set a flag (in the main thread only) instead of raising in the middle of a loop."""
-
-    def __init__(self):
-        self.signal: str | None = None
-        self.saved: dict[int, Any] = {}
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                self.saved[s] = signal.signal(s, self._set)
-        return self
-
-    def _set(self, signum, frame):  # noqa: ARG002
-        self.signal = signal.Signals(signum).name
-
-    def __exit__(self, *exc):
-        for s, h in self.saved.items():
-            signal.signal(s, h)
-        return False
-
-
 def _noop(kind: str, key: str, detail: Any) -> None:  # noqa: ARG001
     return None
 
@@ -127,7 +105,7 @@ def execute(
 
 def _serial(fn, tasks, on_event) -> dict[str, Outcome]:
     out: dict[str, Outcome] = {}
-    with _StopFlag() as stop:
+    with StopSignals() as stop:
         for key, args in tasks:
             if stop.signal:
                 break
@@ -218,7 +196,7 @@ def _pool(fn, tasks, jobs: int, on_event) -> dict[str, Outcome]:
             if slot is not None:
                 slot.proc.join(5)
 
-    with _StopFlag() as stop:
+    with StopSignals() as stop:
         try:
             slots = [spawn() for _ in range(jobs)]
             while pending or any(s.key for s in slots):
@@ -300,7 +278,7 @@ def _dask(fn, tasks, spec: Dask, on_event) -> dict[str, Outcome]:
         ) from None
     out: dict[str, Outcome] = {}
     cluster = None
-    with _StopFlag() as stop:
+    with StopSignals() as stop:
         if spec.address == "local":
             cluster = LocalCluster(
                 n_workers=check_jobs(spec.jobs),
@@ -400,6 +378,8 @@ class Progress:
             )
             self.failed += bool(bad)
             what = detail.get("status") if isinstance(detail, dict) else kind
+            if isinstance(detail, dict) and detail.get("resumed"):
+                what += " (resumed from its checkpoint)"
             msg = detail.get("message", "") if isinstance(detail, dict) else str(detail or "")
             text = f"{self.what}: {key}: {what}{': ' + msg if msg and bad else ''} ({self.done}/{self.total})"
             if self.lines:

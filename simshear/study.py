@@ -24,6 +24,14 @@ timestep_factor 0.1, 0.2, 0.4, 0.8, 1.0; shear_rate 0.5, 1, 2, 4, 8; mass_scalin
 local_damping 0.7, 0.4, 0.1; particles 0.5, 1, 2. On the paper's dense test the reference
 (factor 0.1, half the rate) costs about 16 base runs.
 
+The study is a sweep with its own reference and error measures on top: its runs are those of
+`simshear.sweep` (one file per realisation of a setting in out_dir/runs, named by the hash of its
+config; the same status handling, resume of interrupted runs, executors and signal handling), each
+config saying how the run starts (its `study` section): from the shared specimen, prepared and
+consolidated once with the base config's density, local damping and numerics (`study.prepared_with`;
+one per particle count, made here before the runs and kept in out_dir/runs/specimens), and as
+realisation k of the setting (`study.replica`: k >= 1 perturbs the specimen's velocities).
+
 A DEM shear test is chaotic: any change of the trajectory, however small, gives another realisation of
 the same noisy curve. The error of a knob therefore stops falling at a noise floor; `run_study`
 measures it with one more run, the reference with its timestep factor changed by 0.1% (`FLOOR_FACTOR`),
@@ -35,7 +43,8 @@ of shear strain before peaks are taken, since the raw q/p of a few hundred disks
 peak q/p and the strain at the peak, q/p and the volumetric strain at gamma = `END_STRAIN` (or at the
 largest strain both runs reached), fabric anisotropy a (series `fabric_circle` column 0) at the peak,
 and the RMS difference of the smoothed q/p(gamma) curve from the reference's on a common grid (the
-"L2" error, in units of q/p). Wall time excludes numba compilation (`SimpleShear.timing`).
+"L2" error, in units of q/p). Wall time is that of the shear stage (its loop and bookkeeping, from the
+run file's timing): no compiling, no preparation.
 
 Inertial number I = gamma_dot d_mean sqrt(rho / p) (d_mean: mean diameter by number, p: mean stress in
 the circle over the shear), as the analysis computes it (`simshear.analysis.report.run_inertial_number`). Quasi-static while I < 1e-3 (`QUASI_STATIC_I`): below about 1e-3 the
@@ -48,19 +57,31 @@ from __future__ import annotations
 import csv
 import json
 import math
+import signal
 import sys
 import time as wallclock
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+import matplotlib
 
-from simshear import config as cfgmod
-from simshear.analysis.inertial import QUASI_STATIC_I, shear_inertial_number
-from simshear.analysis.tensors import mean_stress, stress_ratio
-from simshear.config import SimpleShearConfig
-from simshear.errors import ConfigError, Interrupted, SimshearError
+matplotlib.use("Agg")  # files only, whatever the environment's display
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from simshear import config as cfgmod  # noqa: E402
+from simshear.analysis.inertial import QUASI_STATIC_I, shear_inertial_number  # noqa: E402
+from simshear.analysis.tensors import mean_stress, stress_ratio  # noqa: E402
+from simshear.config import PreparedWith, SimpleShearConfig, StudyStart, config_hash  # noqa: E402
+from simshear.errors import ConfigError, Interrupted, SimshearError  # noqa: E402
+from simshear.executors import Local  # noqa: E402
+from simshear.io.hdf5 import read_run  # noqa: E402
+from simshear.scenes.preparation import load_specimen  # noqa: E402
+from simshear.scenes.registry import for_config  # noqa: E402
+from simshear.scenes.simple_shear import prepare_shared_specimen, specimen_path  # noqa: E402
+from simshear.signals import StopSignals  # noqa: E402
+from simshear.sweep import PlannedRun, SweepPlan, run_sweep, scan  # noqa: E402
 
 KNOBS = ("timestep_factor", "shear_rate", "mass_scaling", "local_damping", "particles")
 DEFAULT_LADDERS: dict[str, list[float]] = {
@@ -91,9 +112,8 @@ SMOOTH_STRAIN = 0.005  # moving-mean window of the series before peaks and end v
 GRID_POINTS = 201  # points of the common gamma grid of the L2 error
 FLOOR_FACTOR = 0.999  # the noise-floor run: reference timestep factor times this
 #: realisation k >= 1 of a setting: the consolidated specimen's velocities perturbed by a seeded normal
-#: random vector of this RMS per component [m/s] (the shear stage moves walls at ~1e-2 m/s: 1e-7 is
-#: invisible in any output, but the chaotic dynamics turns it into another realisation)
-PERTURB_VELOCITY = 1.0e-7
+#: random vector of this RMS per component [m/s] (`study.perturbation` of the config)
+PERTURB_VELOCITY = StudyStart.model_fields["perturbation"].default
 #: thresholds of the FAST recommendation (absolute errors); ACCURATE uses a quarter of each
 THRESHOLDS = {
     "d_peak_qp": 0.02,
@@ -314,197 +334,130 @@ class Row:
         return d
 
 
-@dataclass
-class Prepared:
-    """A consolidated specimen shared by the runs of a study: engine checkpoint, scene state, cost."""
-
-    checkpoint: dict[str, np.ndarray]
-    scene: Any  # SceneState
-    prep_s: float  # wall time of the preparation (no compilation) [s]
-    config_yaml: str  # the config it was prepared with
-
-
-def prepare(cfg: SimpleShearConfig, quiet: bool = False) -> Prepared:
-    """Prepare and consolidate one specimen of `cfg` (the scene's stage 1) and keep it in memory."""
-    from simshear.scenes.simple_shear import SimpleShear
-
-    sim = SimpleShear(cfg, Path("unused.h5"))
-    t0 = wallclock.perf_counter()
-    eng = sim.prepare()
-    prep_s = wallclock.perf_counter() - t0 - sim.timing["compile_s"]
-    if not quiet:
-        print(
-            f"study: specimen of {cfg.name} prepared in {prep_s:.1f} s (e = {sim.st.consolidation_void_ratio:.4f})",
-            file=sys.stderr,
-        )
-    return Prepared(eng.checkpoint(), sim.st, prep_s, cfgmod.dump(cfg))
+def study_config(cfg: SimpleShearConfig, shared: PreparedWith, label: str, replica: int) -> SimpleShearConfig:
+    """The config of realisation `replica` of the setting `label` (`cfg`): it shears the specimen
+    prepared with `shared` (the base config's density, local damping and numerics), perturbed for
+    replica k >= 1 (the config's `study` section; `simshear.scenes.simple_shear.ShearTest.prepare`)."""
+    data = cfg.model_dump(mode="json")
+    data["name"] = label if replica == 0 else f"{label}_r{replica}"
+    data["study"] = {"prepared_with": shared.model_dump(mode="json"), "replica": replica}
+    return cfgmod.validate(data)
 
 
-def _restored(prep: Prepared, cfg: SimpleShearConfig):
-    """The prepared engine with the run's numerics and material knobs applied (the shear stage takes
-    friction, rates and servo from `cfg` itself)."""
-    from simshear.engine import Engine
-
-    eng = Engine.from_checkpoint({k: np.array(v) for k, v in prep.checkpoint.items()})
-    prepared_rho = cfgmod.loads(prep.config_yaml).material.density
-    scale = cfg.material.density / prepared_rho
-    if scale != 1.0:  # mass scaling: masses and inertias, and the stability limit that follows them
-        eng.scale_masses(scale)
-    eng.alpha = float(cfg.material.local_damping)
-    eng.set_timestep(cfg.numerics.timestep, cfg.numerics.timestep_factor)
-    eng.threads = cfg.numerics.threads
-    eng.overlap_limit = cfg.numerics.max_overlap_ratio
-    return eng
-
-
-def _perturbed(eng, replica: int):
-    """Realisation `replica` of a prepared engine: velocities + N(0, PERTURB_VELOCITY) (seeded)."""
-    if replica > 0:
-        p = eng.particles
-        rng = np.random.default_rng(replica)
-        dv = rng.normal(0.0, PERTURB_VELOCITY, p.vel.shape)
-        dv[p.fixed] = 0.0
-        p.vel[:] += dv
-    return eng
+def sweep_plan(
+    sp: _Plan, base: SimpleShearConfig, config_path, runs_dir: Path, replicas: int
+) -> tuple[SweepPlan, dict[str, list[PlannedRun]]]:
+    """The study's runs as a sweep (`simshear.sweep`) in `runs_dir`: one run file per realisation of
+    every setting, named by the hash of its config, and the realisations of each setting by label."""
+    shared = PreparedWith(
+        density=base.material.density, local_damping=base.material.local_damping, numerics=base.numerics
+    )
+    runs: list[PlannedRun] = []
+    by_hash: dict[str, PlannedRun] = {}
+    by_label: dict[str, list[PlannedRun]] = {}
+    for label, (cfg, _) in sp.settings.items():
+        for k in range(replicas):
+            c = study_config(cfg, shared, label, k)
+            h = config_hash(c)
+            if h not in by_hash:  # two labels of the same setting share its runs
+                path, cfg_path = runs_dir / f"{h}.h5", runs_dir / "configs" / f"{h}.yaml"
+                by_hash[h] = PlannedRun(len(runs), h, {"label": label, "replica": k}, [], c, path, cfg_path)
+                runs.append(by_hash[h])
+            by_label.setdefault(label, []).append(by_hash[h])
+    return SweepPlan(Path(config_path), runs_dir, ["label", "replica"], runs), by_label
 
 
-def _run_one(
-    cfg: SimpleShearConfig, path: Path, quiet: bool, prep: Prepared | None = None, replica: int = 0
-) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
-    """Run (or reuse, if a complete run of the same config is there with its timing) one config; with
-    `prep`, shear the prepared specimen instead of preparing a new one; `replica` k >= 1 perturbs its
-    velocities first (`_perturbed`): another realisation of the same setting."""
-    import copy
-
-    from simshear.io.hdf5 import read_run
-    from simshear.scenes.simple_shear import SimpleShear
-
-    meta_path = path.with_suffix(".json")
-    text = cfgmod.dump(cfg)
-    prep_text = prep.config_yaml if prep is not None else ""
-    if path.exists() and meta_path.exists():
+def _prepare_specimens(plan: SweepPlan, quiet: bool) -> dict[str, str]:
+    """Make the shared specimens of the runs still to start, here and once each, before the runs (side
+    by side they would each make it); {specimen key: why it could not be made} of those that failed."""
+    states = scan(plan)
+    failed: dict[str, str] = {}
+    done: set[str] = set()
+    for run, state in zip(plan.runs, states, strict=True):
+        key = run.config.specimen_key()
+        if key in done or state.status == "complete" or state.resumable:
+            continue
+        done.add(key)
+        t0 = wallclock.perf_counter()
         try:
-            meta = json.loads(meta_path.read_text())
-            run = read_run(path)
-            if (
-                meta.get("config_yaml") == text
-                and meta.get("prepared_with", "") == prep_text
-                and meta.get("replica", 0) == replica
-                and run.status.get("state") == "complete"
-            ):
-                if not quiet:
-                    print(f"study: {path.name}: reusing the complete run", file=sys.stderr)
-                return meta, run.series
-        except (SimshearError, OSError, ValueError, KeyError):
-            pass
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.exists():
-        path.unlink()  # a stale or failed run of this ladder point: run it again
-    specimen = (
-        (_perturbed(_restored(prep, cfg), replica), copy.deepcopy(prep.scene)) if prep is not None else None
-    )
-    sim = SimpleShear(cfg, path, specimen=specimen)
-    t0 = wallclock.perf_counter()
+            stored = prepare_shared_specimen(run.config, plan.out_dir)
+        except SimshearError as exc:
+            if isinstance(exc, Interrupted):
+                raise
+            failed[key] = " ".join(str(exc).split())
+            continue
+        if not quiet and stored is not None and wallclock.perf_counter() - t0 > 0.5:
+            e = stored.scene.get("consolidation_void_ratio", math.nan)
+            print(
+                f"study: specimen {key} prepared in {stored.meta['prep_s']:.1f} s (e = {e:.4f})",
+                file=sys.stderr,
+            )
+    return failed
+
+
+def _run_meta(
+    run: PlannedRun, state: str, message: str
+) -> tuple[dict[str, Any], dict[str, np.ndarray] | None]:
+    """What a study row reads of one run (its file's status and timing, its specimen's preparation time)
+    and its series (None unless the run is complete)."""
     meta: dict[str, Any] = {
-        "config_yaml": text,
-        "prepared_with": prep_text,
-        "replica": replica,
-        "status": "ok",
-        "message": "",
-    }
-    try:
-        sim.run()
-    except Interrupted:  # SIGINT/SIGTERM: the file is marked interrupted; the study stops (exit 130)
-        raise
-    except SimshearError as exc:  # a numerical failure or a preparation that cannot meet the config
-        meta.update(status="failed", message=str(exc).replace("\n", " "))
-    wall = wallclock.perf_counter() - t0
-    eng = sim.eng
-    meta.update(
-        wall_s=wall - sim.timing["compile_s"],
-        prep_s=prep.prep_s if prep is not None else 0.0,
-        loop_s=sim.timing["loop_s"],
-        compile_s=sim.timing["compile_s"],
-        steps=int(eng.step - sim.st.shear_start_step) if eng is not None else 0,
-        timestep=float(eng.dt) if eng is not None else math.nan,
-        warnings=getattr(sim.st, "warnings", ""),
-    )
-    meta_path.write_text(json.dumps(meta, indent=1))
-    if not quiet:
-        print(
-            f"study: {path.name}: {meta['status']} in {meta['wall_s']:.1f} s {meta['message']}",
-            file=sys.stderr,
-        )
-    series = None
-    if meta["status"] == "ok":
-        series = read_run(path).series
-    return meta, series
-
-
-def _failed_meta(cfg: SimpleShearConfig, exc: Exception) -> dict[str, Any]:
-    msg = str(exc).replace("\n", " ")
-    return {
-        "config_yaml": cfgmod.dump(cfg),
-        "status": "failed",
-        "message": f"preparation: {msg}",
+        "status": "ok" if state == "complete" else "failed",
+        "message": message,
         "wall_s": math.nan,
         "prep_s": math.nan,
         "loop_s": math.nan,
         "compile_s": 0.0,
         "steps": 0,
         "timestep": math.nan,
+        "warnings": "",
     }
+    stored = load_specimen(specimen_path(run.path, run.config))
+    if stored is not None:
+        meta["prep_s"] = float(stored.meta.get("prep_s", math.nan))
+    if state != "complete":
+        return meta, None
+    r = read_run(run.path)
+    st = r.status
+    step = np.asarray(r.series["step"])
+    meta.update(
+        wall_s=float(st["shear_s"]) + float(st["bookkeeping_s"]),  # the shear stage, no compiling
+        loop_s=float(st["loop_s"]),
+        compile_s=float(st["compile_s"]),
+        steps=int(step[-1] - step[0]) if step.size else 0,
+        timestep=float(st["timestep"]),
+        warnings=str(st.get("warnings", "")),
+    )
+    return meta, r.series
 
 
-def _run_task(cfg_yaml: str, path: str, prep: Prepared | None, replica: int) -> dict[str, Any]:
-    """One study run as an executor task (module-level, so it pickles): its meta (the series stay in
-    its file). Raises Interrupted on SIGINT/SIGTERM after the run file is marked interrupted."""
-    meta, _ = _run_one(cfgmod.loads(cfg_yaml), Path(path), True, prep, replica)
-    return meta
-
-
-def _run_settings(settings, base, config_for, runs_dir: Path, replicas: int, quiet: bool, executor):
-    """Prepare the specimens (one per particle multiple, in this process) and run every realisation of
-    every setting with `executor`; {label: [(meta, series or None)] * replicas}, in replica order."""
-    from simshear.executors import Local, Progress, execute
-    from simshear.io.hdf5 import read_run
-
-    specimens: dict[float, Prepared | SimshearError] = {}
-    for _, multiple in settings.values():
-        if multiple not in specimens:
-            prep_cfg = (
-                base if multiple == 1.0 else config_for({"particles": multiple}, f"specimen_{multiple:g}")
-            )
-            try:
-                specimens[multiple] = prepare(prep_cfg, quiet)
-            except Interrupted:
-                raise
-            except SimshearError as exc:
-                specimens[multiple] = exc
+def _run_settings(
+    sp, base, config_path, runs_dir: Path, replicas: int, quiet: bool, executor, retry_failed: bool
+):
+    """Run every realisation of every setting as a sweep in `runs_dir` (`simshear.sweep.run_sweep`:
+    finished runs kept, interrupted or killed ones resumed from their checkpoints, failed ones kept
+    failed unless `retry_failed`), the shared specimens made here first; {label: [(meta, series or
+    None)] * replicas}, in replica order, and {label: the path of its first realisation}."""
+    plan, by_label = sweep_plan(sp, base, config_path, runs_dir, replicas)
+    failed = _prepare_specimens(plan, quiet)
+    runnable = [r for r in plan.runs if r.config.specimen_key() not in failed]
+    sub = SweepPlan(plan.base, plan.out_dir, plan.keys, runnable)
+    result = run_sweep(
+        sub, executor or Local(1), retry_failed, quiet, write_csv=False, summaries=False, what="study"
+    )
+    states = {r.hash: s for r, s in zip(sub.runs, result.states, strict=True)}
     results: dict[str, list[tuple[dict[str, Any], dict[str, np.ndarray] | None]]] = {}
-    tasks = []
-    for label, (cfg, multiple) in settings.items():
-        prep = specimens[multiple]
-        if isinstance(prep, SimshearError):
-            results[label] = [(_failed_meta(cfg, prep), None)]
-            continue
-        for k in range(replicas):
-            path = runs_dir / (f"{label}.h5" if k == 0 else f"{label}_r{k}.h5")
-            tasks.append((f"{label}#{k}", (cfgmod.dump(cfg), str(path.resolve()), prep, k)))
-    with Progress(len(tasks), "study", enabled=not quiet) as progress:
-        done = execute(_run_task, tasks, executor or Local(1), progress)
-    for key, (cfg_yaml, path, _, _k) in tasks:
-        label = key.rsplit("#", 1)[0]
-        o = done.get(key)
-        if o is not None and o.status == "ok":
-            meta = o.value
-        else:  # the task raised or its worker died: a failed run of this setting
-            why = o.message if o is not None else "not run"
-            meta = _failed_meta(cfgmod.loads(cfg_yaml), RuntimeError(why))
-            meta["message"] = f"run {Path(path).name}: {why}"
-        series = read_run(path).series if meta["status"] == "ok" else None
-        results.setdefault(label, []).append((meta, series))
-    return results
+    for label, runs in by_label.items():
+        for run in runs:
+            key = run.config.specimen_key()
+            if key in failed:
+                state, message = "failed", f"preparation: {failed[key]}"
+            else:
+                s = states[run.hash]
+                state, message = s.status, s.message
+                if run.hash in result.lost:
+                    message = f"run {run.path.name}: {result.lost[run.hash]}"
+            results.setdefault(label, []).append(_run_meta(run, state, message))
+    return results, {label: str(runs[0].path) for label, runs in by_label.items()}
 
 
 @dataclass
@@ -532,50 +485,41 @@ def run_study(
     noise_floor: bool = True,
     replicas: int = 1,
     executor: Any = None,
+    retry_failed: bool = False,
 ) -> StudyResult:
     """Run the study and write study.csv, study.md and study.png in `out_dir` (runs in out_dir/runs).
 
     `knobs`: ["NAME=V1,V2,..."]; empty -> every knob at its DEFAULT_LADDERS ladder. `overrides`: `--set`
     items applied to the base config first. `replicas` R: every setting (the reference too) is run R
-    times, realisation k >= 1 with the consolidated specimen's velocities perturbed (`_perturbed`);
-    outputs are means over the realisations, errors differences of the means with standard errors
-    from their scatter, and L2 the distance of the ensemble-mean q/p(gamma) curves. `noise_floor`
-    (single runs only; replicas measure the noise themselves): also run the reference with its
-    timestep factor x FLOOR_FACTOR to measure the chaotic noise floor of the errors. `executor`: where
-    the runs are computed (`simshear.executors.Local(jobs)` or `Dask(address)`; default this process);
-    the specimens are prepared here first and shipped with the runs. SIGINT/SIGTERM raise Interrupted
-    (exit 130) with the finished runs kept in out_dir/runs, which a rerun reuses."""
+    times, realisation k >= 1 with the consolidated specimen's velocities perturbed (the config's
+    `study.replica`); outputs are means over the realisations, errors differences of the means with
+    standard errors from their scatter, and L2 the distance of the ensemble-mean q/p(gamma) curves.
+    `noise_floor` (single runs only; replicas measure the noise themselves): also run the reference
+    with its timestep factor x FLOOR_FACTOR to measure the chaotic noise floor of the errors.
+    `executor`: where the runs are computed (`simshear.executors.Local(jobs)` or `Dask(address)`;
+    default this process).
+
+    The runs are a sweep (`simshear.sweep`) in out_dir/runs: one file per realisation of a setting,
+    named by the hash of its config (which says how it starts: `study.prepared_with`, the shared
+    specimen, made here first and kept in out_dir/runs/specimens; `study.replica`). A rerun does only
+    what is missing: finished runs are kept, interrupted or killed ones resumed from their checkpoints,
+    failed ones kept failed unless `retry_failed`. SIGINT/SIGTERM raise Interrupted (exit 130)."""
     replicas = int(replicas)
     if not 1 <= replicas <= MAX_REPLICAS:
         raise ConfigError(f"study: --replicas {replicas}: must be an integer from 1 to {MAX_REPLICAS}")
-    with _sigterm_as_interrupt():
-        try:
-            return _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor)
-        except KeyboardInterrupt:  # SIGINT or SIGTERM outside a run (e.g. while preparing a specimen)
-            raise Interrupted(
-                "study interrupted; its finished runs are kept and a rerun of the same command reuses them"
-            ) from None
+    # outside the runs and the specimens' preparation, which answer a signal themselves, it stops the
+    # study where it is
+    with StopSignals(_interrupted):
+        return _study(
+            config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor, retry_failed
+        )
 
 
-class _sigterm_as_interrupt:
-    """SIGTERM raises KeyboardInterrupt, as SIGINT does, for the duration of a block (main thread);
-    runs and executors install their own handlers inside it."""
-
-    def __enter__(self):
-        import signal
-        import threading
-
-        self.saved = None
-        if threading.current_thread() is threading.main_thread():
-            self.saved = signal.signal(signal.SIGTERM, signal.default_int_handler)
-        return self
-
-    def __exit__(self, *exc):
-        import signal
-
-        if self.saved is not None:
-            signal.signal(signal.SIGTERM, self.saved)
-        return False
+def _interrupted(signum, frame) -> None:  # noqa: ARG001
+    raise Interrupted(
+        f"study interrupted by {signal.Signals(signum).name}; its finished runs are kept and a rerun of "
+        "the same command reuses them (and resumes the interrupted ones)"
+    )
 
 
 def _ladders(knobs: list[str]) -> dict[str, list[float]]:
@@ -678,7 +622,7 @@ class _Reference:
         return cls(cfg, series, min(outputs(ser, cfg).gamma_max for ser in series), curve, var)
 
 
-def _make_row(knob, v, label, cfg, runs, ref: _Reference, runs_dir: Path, replicas: int) -> Row:
+def _make_row(knob, v, label, cfg, runs, ref: _Reference, path: str, replicas: int) -> Row:
     """The row of one setting from its realisations `runs` [(meta, series or None)]."""
     metas = [m for m, _ in runs]
     failed = [m for m in metas if m["status"] != "ok"]
@@ -692,7 +636,7 @@ def _make_row(knob, v, label, cfg, runs, ref: _Reference, runs_dir: Path, replic
         knob=knob,
         value=v,
         label=label,
-        path=str(runs_dir / f"{label}.h5"),
+        path=path,
         status="failed" if failed else "ok",
         message=meta0["message"],
         steps=int(round(mean_of("steps"))),
@@ -735,9 +679,9 @@ def _make_row(knob, v, label, cfg, runs, ref: _Reference, runs_dir: Path, replic
     return row
 
 
-def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor) -> StudyResult:
-    from simshear.scenes.registry import for_config
-
+def _study(
+    config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas, executor, retry_failed
+) -> StudyResult:
     noise_floor = noise_floor and replicas == 1
     overrides = list(overrides or [])
     ladders = _ladders(knobs)
@@ -749,11 +693,11 @@ def _study(config_path, knobs, out_dir, overrides, quiet, noise_floor, replicas,
     out = Path(out_dir) if out_dir is not None else Path(f"{base.name}_study")
     runs_dir = out / "runs"
     sp = _plan_study(config_path, overrides, base, ladders, noise_floor, replicas)
-    results = _run_settings(sp.settings, base, sp.config_for, runs_dir, replicas, quiet, executor)
+    results, paths = _run_settings(sp, base, config_path, runs_dir, replicas, quiet, executor, retry_failed)
     ref = _Reference.of(results["reference"], sp.ref_cfg)
 
     def row(knob, v, label, cfg) -> Row:
-        return _make_row(knob, v, label, cfg, results[label], ref, runs_dir, replicas)
+        return _make_row(knob, v, label, cfg, results[label], ref, paths[label], replicas)
 
     rows = [row(*p) for p in sp.points]
     reference = row("reference", math.nan, "reference", sp.ref_cfg)
@@ -983,11 +927,6 @@ def write_outputs(res: StudyResult, ref_settings: dict[str, float]) -> list[Path
 
 def plot(res: StudyResult, path: Path) -> Path | None:
     """Log-log L2(q/p) error against wall time, one curve per knob, Pareto front ringed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for knob in KNOBS:
         pts = [r for r in res.rows if r.knob == knob and r.status == "ok" and r.errors.get("l2_qp", 0) > 0]

@@ -35,16 +35,25 @@ import itertools
 import json
 import math
 import os
+import shlex
+import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+import h5py
 
+import simshear.analysis
 from simshear import config as cfgmod
-from simshear.errors import ConfigError, RunFileError, SimshearError
+from simshear import runner
+from simshear.analysis.report import analyze_run
+from simshear.analysis.summary import json_ready
+from simshear.config import HASH_DIGITS, config_hash  # noqa: F401 (the sweep's names for them)
+from simshear.errors import ConfigError, Interrupted, RunFileError, SimshearError
+from simshear.executors import Local, Progress, execute
+from simshear.io.hdf5 import RunWriter
+from simshear.plan import plan as run_plan
 
-HASH_DIGITS = 12
 #: bounds of a sweep: beyond these a typo (`--seeds 100000`) rather than a plan is the likely cause
 MAX_RUNS = 10_000
 MAX_REALISATIONS = 1_000
@@ -115,18 +124,6 @@ def _get(tree: Any, path: list[str]) -> Any:
 
 # ---------------------------------------------------------------------------------------------
 # Hashing
-
-
-def _unlabelled(cfg) -> dict[str, Any]:
-    data = cfg.model_dump(mode="json")
-    data.pop("name", None)
-    return data
-
-
-def config_hash(cfg) -> str:
-    """Short hash (HASH_DIGITS hex digits of SHA-256) of a resolved config without its label `name`."""
-    text = yaml.safe_dump(_unlabelled(cfg), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()[:HASH_DIGITS]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -232,8 +229,6 @@ def plan_sweep(
                 raise ConfigError(
                     [f"--grid {key}={v}: makes an invalid config of {base}:", *exc.problems]
                 ) from None
-    from simshear.plan import plan as run_plan
-
     runs: list[PlannedRun] = []
     seen: dict[str, int] = {}
     out = Path(out_dir)
@@ -297,8 +292,6 @@ class RunState:
 def run_state(path: Path, expected_hash: str | None = None) -> RunState:
     """The state of one run file (see the module docstring); a file that is not a readable run, or holds
     another config than its name says, is reported as `foreign` (never overwritten)."""
-    import h5py
-
     if not path.exists():
         return RunState("missing")
     try:
@@ -354,10 +347,8 @@ _NOT_RESULTS = ("file", "output")
 
 def _analysis_fingerprint() -> str:
     """A digest of the analysis code: a cached summary is stale when the analysis has changed."""
-    import simshear.analysis as pkg
-
     h = hashlib.sha256()
-    for f in sorted(Path(pkg.__file__).parent.glob("*.py")):
+    for f in sorted(Path(simshear.analysis.__file__).parent.glob("*.py")):
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -375,10 +366,8 @@ def run_summary(path: Path) -> dict[str, Any]:
                 return data["scalars"]
         except (OSError, ValueError, KeyError):
             pass
-    from simshear.analysis.report import _finite, analyze_run
-
     summary = analyze_run(path).summary
-    scalars = flat_scalars({k: v for k, v in _finite(summary).items() if k not in _NOT_RESULTS})
+    scalars = flat_scalars({k: v for k, v in json_ready(summary).items() if k not in _NOT_RESULTS})
     tmp = cache.with_suffix(".json.tmp")
     tmp.write_text(json.dumps({"key": key, "scalars": scalars}, default=float))
     os.replace(tmp, cache)
@@ -478,19 +467,20 @@ def run_one(config_yaml: str, path: str | Path, summary: bool = True) -> dict[st
 
     From its file alone: a complete run is left alone, a failed one reported, an interrupted or killed
     one resumed from its checkpoint (started again without one), a missing one started from
-    `config_yaml`. Returns {status, exit_code, message, wall_s}; raises Interrupted on SIGINT/SIGTERM
-    (the run file is checkpointed and marked interrupted first). With `summary`, the run's analysis
-    summary is computed and cached (`run_summary`) while still on the worker."""
-    import time as wallclock
-
-    from simshear import runner
-    from simshear.errors import Interrupted
-
+    `config_yaml`. Returns {status, exit_code, message, wall_s, resumed}; raises Interrupted on
+    SIGINT/SIGTERM (the run file is checkpointed and marked interrupted first). With `summary`, the
+    run's analysis summary is computed and cached (`run_summary`) while still on the worker."""
     path = Path(path)
     t0 = wallclock.perf_counter()
     st = run_state(path)
     if st.status in ("complete", "failed", "foreign"):
-        return {"status": st.status, "exit_code": st.exit_code, "message": st.message, "wall_s": 0.0}
+        return {
+            "status": st.status,
+            "exit_code": st.exit_code,
+            "message": st.message,
+            "wall_s": 0.0,
+            "resumed": False,
+        }
     try:
         if st.resumable:
             runner.resume(path, quiet=True)
@@ -507,13 +497,20 @@ def run_one(config_yaml: str, path: str | Path, summary: bool = True) -> dict[st
             "exit_code": exc.exit_code,
             "message": message,
             "wall_s": wallclock.perf_counter() - t0,
+            "resumed": st.resumable,
         }
     if summary:
         try:
             run_summary(path)
         except (SimshearError, OSError, ValueError, KeyError, IndexError):
             pass  # runs.csv reports the run without its summary; the analysis names the problem
-    return {"status": "complete", "exit_code": 0, "message": "", "wall_s": wallclock.perf_counter() - t0}
+    return {
+        "status": "complete",
+        "exit_code": 0,
+        "message": "",
+        "wall_s": wallclock.perf_counter() - t0,
+        "resumed": st.resumable,
+    }
 
 
 def _mark_failed(path: Path, message: str) -> None:
@@ -521,8 +518,6 @@ def _mark_failed(path: Path, message: str) -> None:
     marked failed in its file, so that the next scan reports it instead of starting it again."""
     if run_state(path).status != "running":
         return
-    from simshear.io.hdf5 import RunWriter
-
     try:
         RunWriter.reopen(path).flush(state="failed", message=message)
     except (SimshearError, OSError):
@@ -593,20 +588,20 @@ def run_sweep(
     retry_failed: bool = False,
     quiet: bool = False,
     write_csv: bool = True,
+    summaries: bool = True,
+    what: str = "sweep",
 ) -> SweepResult:
     """Run what is missing of `plan` with `executor` (`simshear.executors.Local` or `Dask`; default
-    one process) and write DIR/runs.csv. Raises Interrupted on SIGINT/SIGTERM after the running runs
-    have checkpointed (runs.csv is written first, with what is finished)."""
-    from simshear.errors import Interrupted
-    from simshear.executors import Local, Progress, execute
-
+    one process) and write DIR/runs.csv (with `write_csv`; the runs' analysis summaries with
+    `summaries`). Raises Interrupted on SIGINT/SIGTERM after the running runs have checkpointed
+    (runs.csv is written first, with what is finished). `what` names the progress display."""
     executor = executor or Local(1)
     _, work = prepare_todo(plan, retry_failed)
     # absolute paths: a Dask worker on another node starts in another directory
-    tasks = [(t.run.hash, (cfgmod.dump(t.run.config), str(t.run.path.resolve()))) for t in work]
+    tasks = [(t.run.hash, (cfgmod.dump(t.run.config), str(t.run.path.resolve()), summaries)) for t in work]
     ran: dict[str, Any] = {}
     try:
-        with Progress(len(tasks), "sweep", enabled=not quiet) as progress:
+        with Progress(len(tasks), what, enabled=not quiet) as progress:
             ran = execute(run_one, tasks, executor, progress)
     except Interrupted:
         if write_csv:
@@ -646,8 +641,6 @@ def commands(plan: SweepPlan, retry_failed: bool = False, program: str = "simshe
     """One shell line per run still to do (`simshear run DIR/configs/<hash>.yaml -o DIR/<hash>.h5` or
     `simshear run --resume DIR/<hash>.h5`), for `sh`, GNU parallel or xargs; writes the configs, and
     removes the files of failed runs to be retried and of killed runs without a checkpoint."""
-    import shlex
-
     states, work = prepare_todo(plan, retry_failed)
     out = []
     for t in work:

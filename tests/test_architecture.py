@@ -36,7 +36,7 @@ SOURCES = sorted(PKG.rglob("*.py"))
 #: the layers of README "Architecture", lowest first: name -> the modules in it (a module belongs to the
 #: layer of its longest matching prefix; `simshear` alone is the package's version)
 LAYERS = {
-    "base": ("simshear", "simshear.errors", "simshear.directions"),
+    "base": ("simshear", "simshear.errors", "simshear.directions", "simshear.signals"),
     "core": ("simshear.core",),
     "arrays": ("simshear.state", "simshear.specimen", "simshear.measure"),
     "engine": ("simshear.engine",),

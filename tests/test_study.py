@@ -1,14 +1,17 @@
 """The accuracy/speed study: knob parsing, knob overrides, outputs, Pareto front, recommendation, and a
-small end-to-end study on the tiny scene."""
+small end-to-end study on the tiny scene: its runs a sweep (one file per realisation, named by the
+hash of its config, one shared specimen), reused, resumed after a kill, stopped by a signal."""
 
 from __future__ import annotations
 
 import csv
 import math
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,11 +19,18 @@ from conftest import ROOT
 
 from simshear import config as cfgmod
 from simshear import study
+from simshear import sweep as sw
 from simshear.errors import ConfigError
-from simshear.io.hdf5 import read_run
+from simshear.io.hdf5 import read_run, results_digest
+from simshear.scenes.preparation import perturb_velocities
 
 TINY = str(ROOT / "configs/tiny.yaml")
 SHORT = ["shear.target_shear_strain=0.01", "output.frame_strains=[0.0]", "output.frame_interval=0.005"]
+
+
+def names(runs: Path) -> dict[str, Path]:
+    """The run files of a study's runs directory by the name of their config (label, label_r<k>)."""
+    return {read_run(p).config.name: p for p in runs.glob("*.h5")}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -182,11 +192,16 @@ def test_study_writes_its_files_and_keeps_the_runs(tiny_study):
     out, res = tiny_study
     for name in ("study.csv", "study.md", "study.png"):
         assert (out / name).stat().st_size > 0
-    runs = sorted(p.name for p in (out / "runs").glob("*.h5"))
+    runs = names(out / "runs")
     # one shared base run (factor 0.8 = rate 1 = mass 1), the reference, the floor and the others
-    assert runs == ["base.h5", "floor.h5", "mass_scaling_100.h5", "reference.h5", "shear_rate_4.h5"]
-    for p in (out / "runs").glob("*.h5"):
-        assert read_run(p).status["state"] == "complete"  # readable by `simshear analyze`
+    assert sorted(runs) == ["base", "floor", "mass_scaling_100", "reference", "shear_rate_4"]
+    for p in runs.values():
+        run = read_run(p)
+        assert run.status["state"] == "complete"  # readable by `simshear analyze`
+        assert p.stem == sw.config_hash(run.config)  # a sweep's run file, named by its config
+        assert run.config.study.prepared_with.density == 2700.0  # the base's, mass scaling or not
+    # every setting sheared one specimen, made once and kept beside the runs
+    assert len(list((out / "runs" / "specimens").glob("*.npz"))) == 1
     with (out / "study.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert {r["knob"] for r in rows} == {
@@ -264,8 +279,8 @@ def test_perturbed_realisation_moves_free_particles_only():
     p = Particles.from_disks(pos, np.full(200, 0.004), 2700.0, fixed=np.arange(200) < 20)
     e = Engine(p, kn_pp=1e8, ks_pp=6e7, mu_pp=0.4)
     v0 = e.particles.vel.copy()
-    assert np.array_equal(study._perturbed(e, 0).particles.vel, v0)
-    dv = study._perturbed(e, 3).particles.vel - v0
+    assert np.array_equal(perturb_velocities(e, 0, study.PERTURB_VELOCITY).particles.vel, v0)
+    dv = perturb_velocities(e, 3, study.PERTURB_VELOCITY).particles.vel - v0
     fixed = e.particles.fixed
     assert np.all(dv[fixed] == 0.0)
     # RMS of 360 normal draws: within 4 standard errors (1/sqrt(2 x 360) relative) of PERTURB_VELOCITY
@@ -277,11 +292,11 @@ def test_study_with_replicas(tmp_path):
     res = study.run_study(
         TINY, ["timestep_factor=0.4,0.8"], tmp_path, overrides=SHORT, quiet=True, replicas=2
     )
-    runs = sorted(p.name for p in (tmp_path / "runs").glob("*.h5"))
+    runs = names(tmp_path / "runs")
     # two realisations of each setting and no separate noise-floor run
-    assert runs == ["base.h5", "base_r1.h5", "reference.h5", "reference_r1.h5"]
+    assert sorted(runs) == ["base", "base_r1", "reference", "reference_r1"]
     # the perturbation gives another realisation: the series differ
-    s0, s1 = (read_run(tmp_path / "runs" / n).series for n in ("base.h5", "base_r1.h5"))
+    s0, s1 = (read_run(runs[n]).series for n in ("base", "base_r1"))
     assert not np.array_equal(s0["stress"], s1["stress"])
     base = next(r for r in res.rows if r.label == "base")
     assert base.replicas == 2 and res.floor is None
@@ -320,29 +335,66 @@ def test_study_with_two_workers_gives_the_same_runs(tiny_study, tmp_path):
     assert [r.outputs for r in par.rows] == [r.outputs for r in res.rows]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_study_stops_on_a_signal_with_130_and_a_rerun_reuses_the_finished_runs(tmp_path, sig):
+def _study_process(tmp_path: Path) -> list[str]:
     args = [TINY, "-k", "timestep_factor=0.4,0.8", "-k", "shear_rate=1,4", "-o", str(tmp_path), "-j", "1"]
     args += [x for s in SHORT for x in ("--set", s)]
-    cmd = [sys.executable, "-m", "simshear", "study", *args]
+    return [sys.executable, "-m", "simshear", "study", *args]
+
+
+def _states(runs: Path) -> dict[str, sw.RunState]:
+    return {p.stem: sw.run_state(p) for p in runs.glob("*.h5")} if runs.exists() else {}
+
+
+def _wait(p: subprocess.Popen, ready, timeout: float = 120.0) -> None:
+    t_end = time.monotonic() + timeout
+    while not ready():
+        assert p.poll() is None and time.monotonic() < t_end, p.stderr.read() if p.poll() is not None else ""
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_study_stops_on_a_signal_with_130_and_a_rerun_reuses_the_finished_runs(tmp_path, sig):
+    cmd = _study_process(tmp_path)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     runs = tmp_path / "runs"
-    t_end = time.monotonic() + 120
-    while not (runs.exists() and any(runs.glob("*.json"))):  # a run has finished
-        assert p.poll() is None and time.monotonic() < t_end, p.stderr.read() if p.poll() is not None else ""
-        time.sleep(0.05)
+    _wait(p, lambda: any(s.status == "complete" for s in _states(runs).values()))  # a run has finished
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert not (tmp_path / "study.csv").exists()  # it stopped: no study table from a partial ladder
-    finished = {m.stem: (runs / f"{m.stem}.h5").stat().st_mtime_ns for m in runs.glob("*.json")}
+    finished = {
+        h: (runs / f"{h}.h5").stat().st_mtime_ns for h, s in _states(runs).items() if s.status == "complete"
+    }
     assert finished
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "study.csv").exists()
     # the runs finished before the signal were reused, not run again
-    assert {n: (runs / f"{n}.h5").stat().st_mtime_ns for n in finished} == finished
+    assert {h: (runs / f"{h}.h5").stat().st_mtime_ns for h in finished} == finished
+
+
+def test_a_killed_study_resumes_its_interrupted_run(tmp_path):
+    """Issue 20: the study deleted an interrupted run and started it again; as a sweep it resumes it
+    from its checkpoint, bit for bit the run it would have been."""
+    cmd = _study_process(tmp_path)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = tmp_path / "runs"
+    # a run inside its shear: marked running, with the checkpoint of the shear's start
+    _wait(p, lambda: any(s.status == "running" and s.resumable for s in _states(runs).values()))
+    os.kill(p.pid, signal.SIGKILL)  # no handler, no mark: the file stays "running"
+    p.communicate(timeout=60)
+    killed = [h for h, s in _states(runs).items() if s.status == "running" and s.resumable]
+    assert len(killed) == 1
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"study: {killed[0]}: complete (resumed from its checkpoint)" in r.stderr
+    assert sw.run_state(runs / f"{killed[0]}.h5").status == "complete"
+    # the resumed run is the one an uninterrupted study makes (same config, same file name)
+    again = tmp_path / "again"
+    r = subprocess.run(_study_process(again), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert results_digest(runs / f"{killed[0]}.h5") == results_digest(again / "runs" / f"{killed[0]}.h5")
 
 
 @pytest.mark.parametrize(

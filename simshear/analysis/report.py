@@ -118,9 +118,6 @@ __all__ = [
     "write_series_csv",
 ]
 
-_finite = json_ready  # the name simshear.sweep imports
-
-
 # ---------------------------------------------------------------------------------------------
 # One run
 

@@ -28,14 +28,20 @@ is compressed (the compaction too fast). An overlap that the consolidation stres
 
 `build_engine` and `start_rolling` build an engine from the config sections and switch its rolling
 resistance on for the test stage; `contact_dict`, `unbalanced_ratio` and `max_overlap_ratio` are the
-measurements the preparation and the records share.
+measurements the preparation and the records share. `save_specimen` and `load_specimen` keep a
+consolidated specimen (the engine's checkpoint and the scene's state) in a file, the shared specimen
+of a study's runs; `perturb_velocities` makes a realisation of one.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Callable
-from typing import Protocol
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -62,7 +68,11 @@ __all__ = [
     "contact_observables",
     "device_walls",
     "max_overlap_ratio",
+    "StoredSpecimen",
+    "load_specimen",
     "next_friction",
+    "perturb_velocities",
+    "save_specimen",
     "start_rolling",
     "unbalanced_ratio",
 ]
@@ -548,3 +558,58 @@ def next_friction(
     while mu in done:  # pragma: no cover - only if the clamp lands exactly on an earlier trial
         mu = 0.5 * (mu + hi[0])
     return float(mu)
+
+
+# ---------------------------------------------------------------------------------------------
+# A consolidated specimen kept in a file, and its realisations
+
+
+@dataclass
+class StoredSpecimen:
+    """A consolidated specimen: the engine's checkpoint (`Engine.checkpoint`, arrays by name), the
+    scene's state tree and what it was made with (`meta`: config_yaml, prep_s [s] the preparation's
+    wall time without compiling)."""
+
+    engine: dict[str, np.ndarray]
+    scene: dict[str, Any]
+    meta: dict[str, Any]
+
+
+def save_specimen(
+    path: Path, engine: dict[str, np.ndarray], scene: dict[str, Any], meta: dict[str, Any]
+) -> StoredSpecimen:
+    """Write a specimen to `path` (.npz; written whole under another name, then renamed, so that runs
+    side by side that make the same specimen each leave a complete file) and return it as a read would."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {k: np.asarray(v) for k, v in engine.items()}
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
+    try:
+        np.savez(tmp, **arrays, __scene__=np.array(json.dumps(scene)), __meta__=np.array(json.dumps(meta)))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return StoredSpecimen({k: np.array(v) for k, v in arrays.items()}, dict(scene), dict(meta))
+
+
+def load_specimen(path: Path) -> StoredSpecimen | None:
+    """The specimen kept in `path`, or None where there is none (or it cannot be read: it is made again)."""
+    try:
+        with np.load(path) as z:
+            engine = {k: z[k] for k in z.files if not k.startswith("__")}
+            scene = json.loads(str(z["__scene__"]))
+            meta = json.loads(str(z["__meta__"]))
+    except (OSError, ValueError, KeyError):
+        return None
+    return StoredSpecimen(engine, scene, meta)
+
+
+def perturb_velocities(eng: Engine, replica: int, rms: float) -> Engine:
+    """Realisation `replica` >= 1 of a consolidated specimen: every free disk's velocity plus a normal
+    random vector of `rms` [m/s] per component, seeded by `replica` (replica 0: unchanged)."""
+    if replica > 0:
+        p = eng.particles
+        rng = np.random.default_rng(replica)
+        dv = rng.normal(0.0, rms, p.vel.shape)
+        dv[p.fixed] = 0.0
+        p.vel[:] += dv
+    return eng

@@ -50,6 +50,7 @@ preparation is never resumed; a checkpoint inside the shear continues bit for bi
 from __future__ import annotations
 
 import math
+import time as wallclock
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,15 +58,19 @@ from typing import Any
 import numpy as np
 
 from simshear import measure
-from simshear.config import SimpleShearConfig
+from simshear.config import SimpleShearConfig, dump
 from simshear.driver import Driver, ProgressFn
 from simshear.engine import Engine
 from simshear.scenes.facts import BOTTOM, LEFT, RIGHT, TOP, height, side_angle, specimen_corners
 from simshear.scenes.preparation import (
     DeviceFrame,
     Preparation,
+    StoredSpecimen,
     contact_dict,
     contact_observables,
+    load_specimen,
+    perturb_velocities,
+    save_specimen,
     start_rolling,
 )
 from simshear.scenes.program import (
@@ -244,16 +249,40 @@ class ShearTest(ProgramMixin):
     def prepare(self, driver: Driver | None = None) -> Engine:
         """Stage 1: the preparation friction that meets the void ratio (`Preparation.bracket`: the
         first trial frictionless, then doubled from 0.1 until bracketed, then `next_friction`); the
-        consolidated engine."""
+        consolidated engine. With `study.prepared_with`, the shared specimen instead (`shared_specimen`);
+        with `study.replica` k >= 1, its realisation k (`perturb_velocities`)."""
         if driver is not None:
             self.driver = driver
+        study = self.cfg.study
         if self._specimen is not None:
             eng, self.st = self._specimen
-            return eng
-        grows = self.cfg.specimen.preparation == "radius_expansion"
-        eng, e = self.preparation.bracket(self.consolidate_once, grows_in_target=grows)
-        self.st.consolidation_void_ratio = e
-        self.st.consolidation_steps = eng.step
+        elif study is not None and study.prepared_with is not None:
+            eng = self.shared_specimen()
+        else:
+            grows = self.cfg.specimen.preparation == "radius_expansion"
+            eng, e = self.preparation.bracket(self.consolidate_once, grows_in_target=grows)
+            self.st.consolidation_void_ratio = e
+            self.st.consolidation_steps = eng.step
+        if study is not None:
+            perturb_velocities(eng, study.replica, study.perturbation)
+        return eng
+
+    def shared_specimen(self) -> Engine:
+        """The specimen of `cfg.preparation_config()` (kept in `specimens/<specimen_key>.npz` beside the
+        run file; made and kept there first if it is not), sheared with this config's own: the masses
+        scaled to its density, its local damping, timestep, threads and overlap limit."""
+        cfg = self.cfg
+        stored = make_shared_specimen(cfg, self.driver)
+        self.driver.warmup(cfg.numerics.threads, cfg.material.rolling is not None)
+        eng = Engine.from_checkpoint(stored.engine)
+        self.st = SceneState.from_tree(stored.scene)
+        scale = cfg.material.density / cfg.study.prepared_with.density
+        if scale != 1.0:  # mass scaling: masses and inertias, and the stability limit that follows them
+            eng.scale_masses(scale)
+        eng.alpha = float(cfg.material.local_damping)
+        eng.set_timestep(cfg.numerics.timestep, cfg.numerics.timestep_factor)
+        eng.threads = cfg.numerics.threads
+        eng.overlap_limit = cfg.numerics.max_overlap_ratio
         return eng
 
     # -- stage 2 -------------------------------------------------------------------------------
@@ -289,6 +318,40 @@ class ShearTest(ProgramMixin):
     def gamma(self, eng: Engine) -> float:
         """Shear strain: the top wall's displacement since the start of the shear over the height [-]."""
         return (float(eng.walls.p0[TOP, 0]) - self.st.x_top0) / height(eng.walls)
+
+
+def specimen_path(out: Path, cfg: SimpleShearConfig) -> Path:
+    """Where the shared specimen of a run `out` of `cfg` is kept: `specimens/<specimen_key>.npz` beside it."""
+    return Path(out).parent / "specimens" / f"{cfg.specimen_key()}.npz"
+
+
+def make_shared_specimen(cfg: SimpleShearConfig, driver: Driver) -> StoredSpecimen:
+    """The shared specimen of `cfg` (`study.prepared_with`) for a run in `driver.out`'s directory: the
+    one kept there, or made now with `cfg.preparation_config()` through `driver` (its preparation's
+    time is booked as the run's) and kept there for the other runs that share it."""
+    path = specimen_path(driver.out, cfg)
+    stored = load_specimen(path)
+    if stored is not None:
+        return stored
+    made = ShearTest(cfg.preparation_config())
+    made.driver = driver
+    compile0 = driver.timing["compile_s"]
+    t0 = wallclock.perf_counter()
+    eng = made.prepare(driver)
+    prep_s = wallclock.perf_counter() - t0 - (driver.timing["compile_s"] - compile0)
+    meta = {"config_yaml": dump(made.cfg), "prep_s": prep_s}
+    return save_specimen(path, eng.checkpoint(), made.st.to_tree(), meta)
+
+
+def prepare_shared_specimen(
+    cfg: SimpleShearConfig, directory: Path, progress: ProgressFn | None = None
+) -> StoredSpecimen:
+    """Make (or find) the shared specimen of `cfg` for runs in `directory`, in this process and before
+    them (`simshear study` does, so that its runs side by side do not each make it): the preparation
+    alone, SIGINT and SIGTERM answered as in a run (Interrupted)."""
+    driver = Driver(SCENE, ShearTest(cfg), cfg, Path(directory) / "unused.h5", progress)
+    driver.prepare_only()  # makes it (or finds it) and shears nothing
+    return load_specimen(specimen_path(driver.out, cfg))
 
 
 def consolidate_device_trial(prep: Preparation, mu: float) -> Engine:
