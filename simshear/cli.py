@@ -103,6 +103,8 @@ def validate(
     _echo_plan(cfg)
 
 
+# The commands declare their options as typer parameters, one declaration each (the shared ones are the
+# *Opt aliases): declarations of the same shape in different commands are the form, not repeated logic.
 @app.command()
 def run(
     path: Annotated[Path, typer.Argument(help="YAML config file, or with --resume the run file to continue")],

@@ -74,6 +74,10 @@ class Strict(BaseModel):
 
 # ---------------------------------------------------------------------------------------------
 # Shared sections
+#
+# (Each field states its default, bounds and unit in one declaration; declarations of the same shape
+# in different sections are the form of a pydantic model, not repeated logic: the duplicate-code
+# finder's rows between the sections are these.)
 
 
 class Rolling(Strict):

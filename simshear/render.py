@@ -108,7 +108,7 @@ def frame_view(run: Run, k: int, frame: Frame | None = None, config=None) -> Fra
     branch = rad[jj] + 2.0 * a_i - rad[i]  # r_i + r_j - overlap, the overlap being 2 (r_i - a_i)
     end = np.where((j >= 0)[:, None], pos[i] + arm * (branch / a_i)[:, None], point)
     segments = np.stack([pos[i], end], axis=1) if len(i) else np.zeros((0, 2, 2))
-    return FrameView(
+    return FrameView(  # one keyword per field, as every result object is built
         index=k,
         shear_strain=fr.shear_strain,
         time=fr.time,

@@ -184,7 +184,7 @@ def _summary(scene, driver, out: Path, t0: float, before: dict[str, float] | Non
         if math.isfinite(inertial.get("I", math.nan)):
             extra = {**extra, "I": f"{inertial['I']:.2g}"}
         warnings += ([inertial["warning"]] if "warning" in inertial else []) + _fabric_warning(out)
-    return RunSummary(
+    return RunSummary(  # one keyword per field, as every result object is built
         out=out,
         scene=scene.name,
         steps=eng.step,

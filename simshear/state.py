@@ -45,6 +45,7 @@ class Particles:
     moment : (N,) float64, N m. Unbalanced moment of the last step.
     """
 
+    # one array per field (a struct of arrays, as every state here): field lists of the same shape
     pos: np.ndarray
     vel: np.ndarray
     rot: np.ndarray

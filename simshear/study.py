@@ -208,6 +208,7 @@ def _label(knob: str, v: float) -> str:
 class Outputs:
     """Key outputs of one run (see the module docstring); NaN where not measurable."""
 
+    # one float per output, declared like every dataclass of results (the same shape, not logic)
     peak_qp: float = math.nan
     gamma_peak: float = math.nan
     qp_end: float = math.nan

@@ -335,7 +335,7 @@ def ensemble_statistics(
 
 
 #: (row name, summary key, format) of the figures in :func:`ensemble_markdown`; ``{v}`` is each
-#: stress-dilatancy variant
+#: stress-dilatancy variant (a table of rows, of the shape of every such table)
 MARKDOWN_ROWS = (
     ("void ratio at gamma = 0", "initial_state.void_ratio", ".4f"),
     ("K0 at gamma = 0, circle", "initial_state.k0_circle", ".3f"),

@@ -148,6 +148,7 @@ class Anisotropy:
     residual_E: float
     residual_fn: float
     residual_ft: float
+    # standard errors, one per parameter (declarations: the shape of any results dataclass)
     se_a: float = np.nan
     se_theta_a: float = np.nan
     se_a_n: float = np.nan

@@ -84,6 +84,7 @@ def initial_state(columns: Mapping[str, np.ndarray], tolerance: float = 1e-6) ->
     return out
 
 
+#: (row name, key, format): a table of rows, of the shape of every such table
 _MD_ROWS = (
     ("void ratio e", "void_ratio", "{:.4f}"),
     ("K0 = sigma_xx/sigma_yy, circle", "k0_circle", "{:.3f}"),
