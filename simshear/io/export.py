@@ -4,8 +4,8 @@
 (positions are 2D, written with z = 0 where the format wants three components; SI units):
 
 - ``vtp`` (ParaView; the ``vtk`` package): per frame ``particles_KKKK.vtp`` (one vertex per disk;
-  point data ``radius`` [m], ``velocity`` (N,3) [m/s], ``angular_velocity`` [rad/s], ``rotation``
-  [rad], ``id``), ``contacts_KKKK.vtp`` (one line per contact from centre i to centre j, or to the
+  point data ``radius`` [m], ``v`` (N,3) [m/s] and ``omega`` (N,3) [rad/s], along z: the names OVITO
+  and LIGGGHTS give velocity and angular velocity, ``rotation`` [rad], ``id``), ``contacts_KKKK.vtp`` (one line per contact from centre i to centre j, or to the
   contact point for a wall contact; cell data ``fn``, ``ft`` [N/m], ``force`` (M,3) = fn n + ft t by i
   on j, ``normal`` (M,3), ``overlap`` [m], ``sliding``, ``i``, ``j``) and ``walls_KKKK.vtp`` (one line
   per wall, cell data ``wall``), tied together by ``<run>.pvd`` (times in s, three parts per time).
