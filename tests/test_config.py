@@ -56,6 +56,56 @@ def test_dump_round_trips():
     assert again == cfg and again.shear.friction == 0.3 and again.seed == 7
 
 
+#: the order of the keys of a resolved config, as the shipped configs are written (issue 20: the models
+#: share their sections through bases, which must not reorder a dump)
+ORDER = {
+    "simple_shear": "scene name seed specimen walls material servo consolidation shear measurement output numerics",
+    "biaxial": "scene name seed specimen walls material servo consolidation compression measurement output numerics",
+    "periodic_shear": "scene name seed specimen material servo consolidation shear output numerics",
+}
+SECTIONS = {
+    "specimen": "width radii counts void_ratio void_ratio_tolerance max_preparation_trials preparation "
+    "gas_area_fraction compaction_velocity",
+    "material": "density kn ks stiffness_convention wall_kn wall_ks wall_friction local_damping "
+    "normal_damping_ratio tangential_damping_ratio",
+}
+
+
+@pytest.mark.parametrize("name", ["oda_dense", "oda_loose", "tiny", "biaxial", "periodic_shear"])
+def test_a_resolved_shipped_config_keeps_its_order_and_leaves_absent_sections_out(name):
+    data = yaml.safe_load(cfgmod.dump(cfgmod.load(ROOT / f"configs/{name}.yaml")))
+    assert list(data) == ORDER[data["scene"]].split()  # no `study` section: it is not given
+    if data["scene"] != "periodic_shear":
+        for section, keys in SECTIONS.items():
+            assert list(data[section]) == keys.split()  # no `rolling` either
+    else:
+        assert list(data["specimen"])[:4] == ["radii", "counts", "copies", "aspect_ratio"]
+        assert "wall_kn" not in data["material"]
+
+
+def test_a_shared_specimen_depends_on_the_preparation_alone():
+    shared = [
+        "study.prepared_with.density=2700.0",
+        "study.prepared_with.local_damping=0.7",
+        "study.prepared_with.numerics.timestep_factor=0.8",
+    ]
+    base = cfgmod.load(DENSE, shared)
+    key = base.specimen_key()
+    # the shear, the realisation and what the shear runs with do not change the specimen ...
+    for other in (
+        ["shear.side_wall_rate=0.2", "shear.top_velocity=0.032"],
+        ["material.density=270000.0", "material.local_damping=0.4"],
+        ["numerics.timestep_factor=0.1", "study.replica=3", "name=x"],
+    ):
+        assert cfgmod.load(DENSE, shared + other).specimen_key() == key, other
+    # ... the specimen's sections and the values it is prepared with do
+    for other in (["seed=2"], ["specimen.void_ratio=0.23"], ["study.prepared_with.density=2800.0"]):
+        assert cfgmod.load(DENSE, shared + other).specimen_key() != key, other
+    prep = cfgmod.load(DENSE, shared + ["material.density=270000.0"]).preparation_config()
+    assert prep.study is None and prep.material.density == 2700.0
+    assert base.study.replica == 0 and base.study.perturbation == 1e-7
+
+
 def test_overrides_reach_nested_and_list_items():
     cfg = cfgmod.load(DENSE, ["specimen.radii.0=0.0025", "specimen.counts=[250, 150, 80]"])
     assert cfg.specimen.radii[0] == 0.0025 and cfg.specimen.counts == [250, 150, 80]

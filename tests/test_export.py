@@ -5,6 +5,7 @@ vtk) or, for XDMF, by following its HyperSlab selections into the run file; and 
 from __future__ import annotations
 
 import importlib.util
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -16,6 +17,7 @@ import pytest
 from conftest import ROOT
 
 from simshear.cli import main
+from simshear.io import export as export_module
 from simshear.io.export import export_run, gsd_box
 from simshear.io.hdf5 import RunWriter, read_run
 from simshear.scenes.facts import device_cell
@@ -142,6 +144,12 @@ def test_vtp_and_pvd_read_back_with_vtk(tiny_run, tmp_path):
     np.testing.assert_array_equal(
         vtk_to_numpy(p.GetPointData().GetArray("omega"))[:, 2], fr.particles["angular_velocity"]
     )
+    # the arrays the module's docstring names for the particles are the ones written (issue 20: it
+    # named velocity and angular_velocity)
+    doc = export_module.__doc__
+    named = re.findall(r"``(\w+)``", doc[doc.index("point data") : doc.index("contacts_KKKK")])
+    written = {p.GetPointData().GetArrayName(i) for i in range(p.GetPointData().GetNumberOfArrays())}
+    assert named and set(named) == written, (named, written)
     c = read(f"contacts_{k:04d}.vtp")
     m = len(fr.contacts["i"])
     assert c.GetNumberOfLines() == m

@@ -16,9 +16,11 @@ from conftest import ROOT
 from simshear import config as cfgmod
 from simshear.analysis.boundary import boundary_stress
 from simshear.analysis.tensors import major_direction
+from simshear.core import OVERLAP, NumericalError
 from simshear.errors import ConfigError
 from simshear.io.hdf5 import read_run
 from simshear.scenes.facts import TOP, height
+from simshear.scenes.periodic_shear import PeriodicShearTest
 from simshear.scenes.preparation import DeviceFrame, contact_dict
 from simshear.scenes.simple_shear import ShearTest, SimpleShear
 
@@ -93,6 +95,42 @@ def test_an_unreachable_loose_target_names_every_trial(monkeypatch):
         )
     msg = str(exc.value)
     assert "not reached" in msg and msg.count("mu_p=") == 4 and "max_preparation_trials" in msg
+
+
+def _overlapping(monkeypatch, program, cfg):
+    """The preparation of `program`'s scene where every trial ends in an overlap beyond the limit."""
+
+    def overlap(self, mu):
+        raise NumericalError(OVERLAP, 123, "excessive overlap")
+
+    monkeypatch.setattr(program, "consolidate_once", overlap)
+    p = program(cfg)
+    p.driver = None
+    grows = getattr(cfg.specimen, "preparation", "") == "radius_expansion"
+    return lambda: p.preparation.bracket(p.consolidate_once, grows_in_target=grows)
+
+
+@pytest.mark.parametrize(
+    "program, config, key",
+    [
+        (ShearTest, DENSE, "specimen.compaction_velocity"),
+        (PeriodicShearTest, str(ROOT / "configs/periodic_shear.yaml"), "specimen.compaction_strain_rate"),
+    ],
+)
+def test_one_refusal_of_an_overlap_while_the_gas_is_compressed(monkeypatch, program, config, key):
+    # issue 20: the device re-raised it as a numerical failure, the periodic cell refused the config;
+    # both compress a gas by a servo, so both name the compaction's speed limit (exit 2)
+    bracket = _overlapping(monkeypatch, program, cfgmod.load(config))
+    with pytest.raises(ConfigError, match=f"while the gas is compressed .*lower {key} or servo.gain"):
+        bracket()
+
+
+def test_contacts_too_soft_for_the_stress_stay_a_numerical_failure(monkeypatch):
+    # 2 sigma / kn = 0.5% of the radius at 130 kPa on 5e7 N/m: above half of a 0.8% limit, the
+    # overlap is the contacts' own (raise kn), whatever the preparation
+    cfg = cfgmod.load(DENSE, ["numerics.max_overlap_ratio=0.008"])
+    with pytest.raises(NumericalError):
+        _overlapping(monkeypatch, ShearTest, cfg)()
 
 
 # ---------------------------------------------------------------------------------------------

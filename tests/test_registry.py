@@ -10,6 +10,8 @@ resume that continues bit for bit.
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from typing import Any, Literal
 
 import numpy as np
@@ -19,11 +21,11 @@ from pydantic import Field
 from simshear import config as cfgmod
 from simshear.config import Material, Numerics, Strict
 from simshear.driver import At, Driver, Operation, Periodic
-from simshear.errors import Interrupted
+from simshear.errors import Interrupted, RunFileError
 from simshear.io.hdf5 import read_checkpoint, read_run, results_digest
 from simshear.plan import plan
 from simshear.runner import resume, run_config
-from simshear.scenes import registry
+from simshear.scenes import facts, registry
 from simshear.scenes.preparation import build_engine
 from simshear.state import Particles, Walls
 
@@ -227,3 +229,22 @@ def test_every_scene_module_is_registered_with_its_facts():
     assert registry.get("particles").analysis.walls == () and not registry.get("particles").analysis.circle
     for name in cfgmod.SCENES:  # every scene of the config union has its module
         assert registry.get(name).config is cfgmod.MODELS[name]
+        # the facts the analysis reads without importing the scene are the scene's own
+        assert registry.facts(name) is registry.get(name).analysis is facts.SHIPPED[name]
+
+
+def test_facts_of_an_unknown_scene_name_the_known_ones(toy):
+    assert registry.facts("toy") is TOY.analysis  # a registered scene brings its own
+    with pytest.raises(RunFileError, match="known scenes: .*simple_shear"):
+        registry.facts("no_such_scene")
+
+
+def test_the_facts_of_the_shipped_scenes_import_no_scene_module():
+    code = (
+        "import sys; from simshear.scenes import registry; f = registry.facts('biaxial'); "
+        "print(f.wall('top'), any(m.startswith('simshear.scenes.') and m.split('.')[-1] in "
+        "('simple_shear', 'biaxial', 'periodic_shear', 'particles', 'preparation') for m in sys.modules), "
+        "'numba' in sys.modules)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.stdout.split() == ["3", "False", "False"], r.stderr
