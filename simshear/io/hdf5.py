@@ -27,7 +27,6 @@ data: a new run that fails or is interrupted before it leaves the old file as it
 from __future__ import annotations
 
 import errno
-import fcntl
 import hashlib
 import os
 import shutil
@@ -364,22 +363,53 @@ def _write_error(path: Path, exc: BaseException, doing: str) -> RunFileError:
     return RunFileError(f"{path}: cannot be written while {doing} ({reason}); {kept}")
 
 
+def _try_lock(fd: int) -> bool:
+    """Take an exclusive, non-blocking lock on the open file `fd`; False when another process holds it.
+
+    The one place that knows how a platform locks a file: flock on POSIX, msvcrt.locking (a one-byte
+    region lock) on Windows. Imported here, not at module level, so that the package imports, reads and
+    analyses run files where neither exists."""
+    try:
+        import fcntl
+    except ImportError:
+        fcntl = None
+    if fcntl is not None:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            return False
+        return True
+    try:
+        import msvcrt
+    except ImportError:
+        raise RunFileError(
+            "this platform has neither fcntl nor msvcrt: simshear cannot lock a run file for writing "
+            "here (reading and analysing run files works)"
+        ) from None
+    try:
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    except OSError:
+        return False
+    return True
+
+
 @contextmanager
 def run_lock(path: str | Path) -> Iterator[None]:
-    """Hold an exclusive lock on the run file `path` (an flock on `path.lock`) for a block: a second
+    """Hold an exclusive lock on the run file `path` (`_try_lock` on `path.lock`) for a block: a second
     process that wants to write the same run file gets a RunFileError at once instead of interleaving
     its flushes with ours. The lock file is removed at the end; a lock whose file was replaced under
-    us is retried, so removing it is safe. (flock is advisory and per host: a network file system
+    us is retried, so removing it is safe. (the lock is advisory and per host: a network file system
     shared between machines, or a writer that is not simshear, is not kept out.)"""
     path = Path(path)
     lock = path.with_name(path.name + ".lock")
     lock.parent.mkdir(parents=True, exist_ok=True)
     while True:
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.read(fd, 32).decode("ascii", "replace").strip() or "?"
+        if not _try_lock(fd):
+            try:
+                holder = os.read(fd, 32).decode("ascii", "replace").strip() or "?"
+            except OSError:  # Windows: the holder's locked region cannot be read
+                holder = "?"
             os.close(fd)
             raise RunFileError(
                 f"{path}: another simshear process (pid {holder}) is writing this run file; wait for it "
