@@ -47,7 +47,7 @@ from simshear.config import dump
 from simshear.core import NumericalError
 from simshear.engine import Engine, warmup
 from simshear.errors import ConfigError, Interrupted, RunFileError
-from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, read_checkpoint, read_run
+from simshear.io.hdf5 import CONTACT_FIELDS, RunWriter, config_digest, periodic_box, read_checkpoint, read_run
 
 if TYPE_CHECKING:
     from simshear.scenes.registry import Scene
@@ -302,8 +302,9 @@ class Driver:
         if walls is None:
             walls = np.stack([eng.walls.p0, eng.walls.p1], axis=1) if eng.walls.n else np.zeros((0, 2, 2))
         contacts = {name: getattr(c, name) for name in CONTACT_FIELDS}
+        box = periodic_box(eng.cell) if eng.periodic else None  # H5MD's /particles/all/box
         self.writer.add_frame(
-            eng.step, eng.time, particles, contacts, walls, label=label, shear_strain=shear_strain
+            eng.step, eng.time, particles, contacts, walls, label=label, shear_strain=shear_strain, box=box
         )
 
     # -- the loop ---------------------------------------------------------------------------------

@@ -6,6 +6,11 @@ Layout (schema version `SCHEMA_VERSION`):
     /parameters                   attrs: scene, schema_version, simshear_version; dataset config_yaml
     /particles/all/<field>/{step,time,value}   frames: position (F,N,2) [m], velocity (F,N,2) [m/s],
                                   rotation (F,N) [rad], angular_velocity (F,N) [rad/s], radius (F,N) [m]
+    /particles/all/box            H5MD's box: attrs dimension (2), boundary ("none" twice for the wall
+                                  scenes, "periodic" twice for a periodic cell); edges/{step,time,value}
+                                  (F,2,2) [m], the edge vectors as rows: the walls' extent diag(lx, ly)
+                                  (the walls are the boundary, not a box), or the Lees-Edwards cell
+                                  [[lx, 0], [offset, ly]]
     /observables/<name>/{step,time,value}      series (T,) or (T,...) in SI units, one row per record
     /simshear/contacts            frames of the contact list, concatenated: offset (F+1,), step (F,),
                                   time (F,), i, j, point (M,2), normal (M,2), fn, ft, overlap, sliding
@@ -172,8 +177,17 @@ class RunWriter:
         walls: np.ndarray,
         label: str = "",
         shear_strain: float = float("nan"),
+        box: np.ndarray | None = None,
     ) -> None:
-        """Buffer one frame: particle fields (PARTICLE_FIELDS), the contact list, wall endpoints (W,2,2)."""
+        """Buffer one frame: particle fields (PARTICLE_FIELDS), the contact list, wall endpoints (W,2,2).
+
+        `box`: a periodic cell's edge vectors as rows (2, 2) [m] (`periodic_box`); None for a scene
+        with walls, whose H5MD box is the extent of the walls (or of the disks, without walls)."""
+        if box is None:
+            box = extent_box(walls, particles["position"], particles["radius"])
+            periodic = False
+        else:
+            periodic = True
         self._buf.frames.append(
             {
                 "step": int(step),
@@ -183,6 +197,8 @@ class RunWriter:
                 "walls": np.array(walls, dtype=np.float64),
                 "label": label,
                 "shear_strain": float(shear_strain),
+                "box": np.asarray(box, dtype=np.float64).reshape(2, 2),
+                "periodic": periodic,
             }
         )
 
@@ -284,6 +300,19 @@ class RunWriter:
             _append(_extendable(g, "step", steps[0]), steps)
             _append(_extendable(g, "time", times[0]), times)
             _append(_extendable(g, "value", vals[0], chunk_rows=1), vals)
+        # H5MD's box, from a run's first frame on (a file resumed from before it had one gets none,
+        # so that the box never has fewer rows than the positions)
+        if "box" in part or "position/step" not in part or part["position/step"].shape[0] == len(frames):
+            b = part.require_group("box")
+            if "dimension" not in b.attrs:
+                b.attrs["dimension"] = np.int32(2)
+                b.attrs["boundary"] = np.array(
+                    ["periodic" if frames[0]["periodic"] else "none"] * 2, dtype="S8"
+                )
+            e = b.require_group("edges")
+            _append(_extendable(e, "step", steps[0]), steps)
+            _append(_extendable(e, "time", times[0]), times)
+            _append(_extendable(e, "value", frames[0]["box"]), np.stack([fr_["box"] for fr_ in frames]))
         counts = np.array([len(fr_["contacts"]["i"]) for fr_ in frames], np.int64)
         for name in CONTACT_FIELDS:
             parts = [np.asarray(fr_["contacts"][name]) for fr_ in frames]
@@ -322,6 +351,26 @@ class RunWriter:
         os.replace(tmp, to or self.path)
 
 
+def extent_box(walls: np.ndarray, position: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """The H5MD box of a scene with walls (2, 2) [m]: diag(lx, ly), the extent of the walls' end points
+    (W, 2, 2), or of the disks (position (N, 2), radius (N,)) in a scene without walls."""
+    walls = np.asarray(walls, dtype=np.float64).reshape(-1, 2)
+    if len(walls):
+        lo, hi = walls.min(axis=0), walls.max(axis=0)
+    elif len(position):
+        r = np.asarray(radius, dtype=np.float64)[:, None]
+        lo, hi = (position - r).min(axis=0), (position + r).max(axis=0)
+    else:
+        lo = hi = np.zeros(2)
+    return np.diag(hi - lo)
+
+
+def periodic_box(cell: Mapping[str, float]) -> np.ndarray:
+    """The H5MD box of a Lees-Edwards cell (2, 2) [m]: the edge vectors (lx, 0) and (offset, ly) as
+    rows (the top images are shifted by `offset`; `simshear.core.periodic`)."""
+    return np.array([[cell["lx"], 0.0], [cell["offset"], cell["ly"]]], dtype=np.float64)
+
+
 def config_digest(config_yaml: str) -> str:
     """SHA-256 of the resolved config text, stored with the file and its checkpoint."""
     return hashlib.sha256(config_yaml.encode("utf-8")).hexdigest()
@@ -335,7 +384,7 @@ def results_digest(path: str | Path) -> dict[str, str]:
     """SHA-256 of every result dataset of a run file (series, frames, contact and wall frames), by
     dataset path, plus "all" over them in path order: two runs with equal digests wrote bit-identical
     results. Used to pin the kernels' floating-point behaviour (tests/test_digest.py) and to compare a
-    run before and after a refactoring (scripts/run_digest.py)."""
+    run before and after a refactoring (scripts/run_digest.py). `/particles/all/box` is not included."""
     out: dict[str, str] = {}
     with h5py.File(path, "r") as f:
         names: list[str] = []
@@ -344,6 +393,9 @@ def results_digest(path: str | Path) -> dict[str, str]:
                 f[g].visititems(
                     lambda k, v, g=g: names.append(f"{g}/{k}") if isinstance(v, h5py.Dataset) else None
                 )
+        # the H5MD box repeats the walls' extent or the cell, and files from before it have none: left
+        # out, so that digests compare across that change
+        names = [n for n in names if not n.startswith("particles/all/box")]
         total = hashlib.sha256()
         for name in sorted(names):
             a = np.ascontiguousarray(f[name][()])
