@@ -6,13 +6,13 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 PYTEST_ARGS ?=
 
-.PHONY: install install-extras install-paraview test test-all test-slow run lint bench clean
+.PHONY: install install-extras install-paraview install-chromium test test-all test-slow run lint bench docs docs-serve clean
 
 # The environment is rebuilt when pyproject.toml changes (the stamp is older than it).
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,dask]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs]'
 	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 10 s), so that
 	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling
 	$(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')"
@@ -24,7 +24,7 @@ install: $(STAMP)
 # skipped when already done, so CI and developers can run it every time.
 EXTRAS := $(VENV)/.extras
 $(EXTRAS): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,render,export,readers]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs,render,export,readers]'
 	touch $(EXTRAS)
 
 install-extras: $(EXTRAS)
@@ -40,6 +40,28 @@ install-paraview:
 	else \
 	  echo "install-paraview: not root; run: sudo apt-get install --no-install-recommends paraview python3-paraview xvfb xauth"; \
 	fi
+
+# Debian's Chromium, for the test that opens the built documentation in a headless browser
+# (tests/test_docs_browser.py). Needs root (CI runs as root); elsewhere it says what to run.
+install-chromium:
+	@if command -v chromium >/dev/null; then \
+	  echo "chromium present"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium; \
+	else \
+	  echo "install-chromium: not root; run: sudo apt-get install --no-install-recommends chromium"; \
+	fi
+
+# The documentation site from docs/ into site/: warnings are errors (mkdocs --strict: broken links and
+# anchors between pages, pages missing from the nav), then every link and image of the built HTML is
+# checked (scripts/check_links.py; links to other sites are listed, not fetched: CI has no network).
+SITE ?= site
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --clean --site-dir $(SITE)
+	$(BIN)/python scripts/check_links.py $(SITE)
+
+docs-serve: $(STAMP)
+	$(BIN)/mkdocs serve
 
 # Fast suite (a few minutes on 2 cores); slow validation runs are marked `slow`.
 test: $(STAMP)
@@ -66,4 +88,4 @@ bench: $(STAMP)
 	$(BIN)/python scripts/bench_core.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info
+	rm -rf $(VENV) .pytest_cache .ruff_cache build *.egg-info site

@@ -6,7 +6,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import time as wallclock
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,61 +40,21 @@ class RunSummary:
         )
 
 
-class _Progress:
-    """A rich progress bar: stage, shear strain, stress ratio, steps per second, time left."""
+def _display(quiet: bool, progress):
+    """The progress display: `progress` (a mode of simshear.progress.MODES or a display) or, when
+    None, none if `quiet`, else the one that suits where output goes (Jupyter, a terminal, a log)."""
+    from simshear import progress as pg
 
-    def __init__(self, enabled: bool):
-        self.enabled = enabled and sys.stderr.isatty()
-        self.bar = None
-        self.task = None
-        self.t0 = wallclock.perf_counter()
-        self.last_step = 0
-        self.last_t = self.t0
-        self.rate = 0.0
-
-    def __enter__(self):
-        if self.enabled:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.bar = Progress(
-                TextColumn("{task.fields[stage]}"),
-                BarColumn(),
-                TextColumn("{task.fields[info]}"),
-                TimeRemainingColumn(),
-                transient=True,
-            )
-            self.bar.__enter__()
-            self.task = self.bar.add_task("run", total=1.0, stage="starting", info="")
-        return self
-
-    def __exit__(self, *exc):
-        if self.bar is not None:
-            self.bar.__exit__(*exc)
-        return False
-
-    def __call__(self, info: dict[str, Any]) -> None:
-        if self.bar is None:
-            return
-        now = wallclock.perf_counter()
-        step = info.get("step")
-        if step is not None and now > self.last_t + 0.5:
-            self.rate = (step - self.last_step) / (now - self.last_t)
-            self.last_step, self.last_t = step, now
-        if info.get("stage") == "shear":
-            frac = info["gamma"] / info["target"]
-            text = f"gamma {info['gamma']:.4f}  q/p {info['stress_ratio']:.3f}  {self.rate:,.0f} steps/s"
-        elif "total" in info:
-            frac = info["step"] / info["total"]
-            text = f"step {info['step']:,}/{info['total']:,}  {self.rate:,.0f} steps/s"
-        else:
-            frac = 0.0
-            text = f"stress {info.get('stress', math.nan) / 1e3:.1f} kPa  unbalanced {info.get('ubf', math.nan):.1e}"
-        self.bar.update(self.task, completed=min(max(frac, 0.0), 1.0), stage=info.get("stage", ""), info=text)
+    if progress is None:
+        return pg.display("off" if quiet else "auto")
+    if isinstance(progress, (str, bool)):
+        return pg.display(progress)
+    return progress
 
 
-def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False) -> RunSummary:
+def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False, progress=None) -> RunSummary:
     """Run a validated config (of any registered scene) and write `out`; raises SimshearError
-    subclasses on failure.
+    subclasses on failure. `progress`: see `_display`.
 
     `out` is locked for the whole run (`simshear.io.hdf5.run_lock`: a second writer is refused); an
     existing run file there is refused unless `overwrite`, and then kept until the new run's first
@@ -106,7 +65,7 @@ def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False) -> 
     plan(cfg)  # refuses what cannot run (timestep, budgets, memory) before anything is written
     try:
         with run_lock(out):
-            return _run_config(cfg, Path(out), quiet, overwrite)
+            return _run_config(cfg, Path(out), _display(quiet, progress), overwrite)
     except NumericalError as exc:  # name the config keys, not the engine's parameters
         exc.args = (in_config_terms(str(exc)),)
         raise
@@ -114,28 +73,28 @@ def run_config(cfg, out: Path, quiet: bool = False, overwrite: bool = False) -> 
         raise ConfigError(in_config_terms(str(exc))) from exc
 
 
-def _run_config(cfg, out: Path, quiet: bool, overwrite: bool) -> RunSummary:
+def _run_config(cfg, out: Path, display, overwrite: bool) -> RunSummary:
     from simshear.driver import Driver
     from simshear.scenes.registry import for_config
 
     t0 = wallclock.perf_counter()
     scene = for_config(cfg)
-    with _Progress(not quiet) as progress:
+    with display as progress:
         driver = Driver(scene, scene.program(cfg), cfg, out, progress, overwrite)
         driver.run()
         return _summary(scene, driver, out, t0)
 
 
-def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None) -> RunSummary:
+def resume(out: Path, quiet: bool = False, overrides: list[str] | None = None, progress=None) -> RunSummary:
     """Continue the interrupted or failed run in `out` from its last checkpoint (any registered
-    scene); `overrides` may change numerics.* only."""
+    scene); `overrides` may change numerics.* only; `progress`: see `_display`."""
     from simshear.driver import Driver
     from simshear.io.hdf5 import run_lock
     from simshear.scenes.registry import get
 
     t0 = wallclock.perf_counter()
     out = Path(out)
-    with run_lock(out), _Progress(not quiet) as progress:
+    with run_lock(out), _display(quiet, progress) as progress:
         try:
             driver = Driver.resume(out, progress, overrides)
             before = dict(driver.timing)  # the timing of the run so far, restored from the checkpoint
