@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/biaxial.schema.json
 # The biaxial control test of issue 14: the paper's dense specimen (467 disks, prepared and
 # consolidated exactly as configs/oda_dense.yaml), brought to an isotropic 130 kPa, then compressed
 # vertically at a constant axial strain rate with the lateral walls servo-held at 130 kPa. Under this

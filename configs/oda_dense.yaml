@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/simple_shear.schema.json
 # The paper's dense numerical test (Oda & Konishi's photoelastic rods in the Cambridge simple shear
 # device; Table 1 and Section 2 of the paper). SI units throughout.
 scene: simple_shear

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/periodic_shear.schema.json
 # Simple shear of a Lees-Edwards periodic cell of the paper's mix (issue 14): no walls; the height holds
 # 130 kPa by servo, the images move at the shear rate; stress, strain rate and fabric of the whole cell.
 # The control test of the device's boundaries: compare with configs/oda_dense.yaml (README "Results").

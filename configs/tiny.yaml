@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/simple_shear.schema.json
 # A small, fast simple-shear test for the test suite and quick checks: 60 disks of the paper's
 # radii in a 6 cm frame, sheared to gamma = 0.05. Everything else as in the paper.
 scene: simple_shear

@@ -37,7 +37,7 @@ from simshear import __version__
 from simshear.errors import EXIT_INTERRUPTED, EXIT_IO, EXIT_USAGE, ConfigError, SimshearError, UsageError
 
 app = typer.Typer(
-    add_completion=False,
+    add_completion=True,
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
@@ -89,18 +89,33 @@ def _echo_plan(cfg) -> None:
 
 @app.command()
 def validate(
-    config: Annotated[Path, typer.Argument(help="YAML config file")],
+    configs: Annotated[list[Path], typer.Argument(metavar="CONFIG", help="one or more YAML config files")],
     set_: SetOpt = None,
-) -> None:
-    """Validate CONFIG and print the resolved config with the figures derived from it."""
+) -> int:
+    """Validate each CONFIG and print its resolved config with the figures derived from it; with several
+    files, each under a header line, every file checked (exit 2 if any is invalid)."""
     from simshear import config as cfgmod
     from simshear.plan import plan
 
-    cfg = cfgmod.load(config, set_ or [])
-    plan(cfg)  # refuses what cannot run (budgets, memory, timestep) before printing anything
-    typer.echo(cfgmod.dump(cfg).rstrip())
-    typer.echo("---")
-    _echo_plan(cfg)
+    failed, bad = 0, 0
+    for k, path in enumerate(configs):
+        if len(configs) > 1:
+            typer.echo(("" if k == 0 else "\n") + f"==> {path} <==")
+        try:
+            cfg = cfgmod.load(path, set_ or [])
+            plan(cfg)  # refuses what cannot run (budgets, memory, timestep) before printing anything
+        except SimshearError as exc:
+            if len(configs) == 1 or _state["debug"]:
+                raise
+            typer.echo(f"error: {exc}", err=True)
+            failed, bad = failed or exc.exit_code, bad + 1
+            continue
+        typer.echo(cfgmod.dump(cfg).rstrip())
+        typer.echo("---")
+        _echo_plan(cfg)
+    if len(configs) > 1:
+        typer.echo(f"\n{len(configs) - bad} of {len(configs)} configs valid")
+    return failed
 
 
 @app.command()
@@ -160,13 +175,18 @@ def _plain_path(path: Path, what: str) -> Path:
 
 
 RunsArg = Annotated[
-    list[Path], typer.Argument(help="one or more run files (.h5), overlaid; or one sweep directory")
+    list[Path],
+    typer.Argument(metavar="RUN.h5", help="one or more run files (.h5), overlaid; or one sweep directory"),
 ]
 OutOpt = Annotated[
-    Path | None, typer.Option("--out", "-o", help="output directory [default: <run>_analysis]")
+    Path | None,
+    typer.Option("--out", "-o", metavar="DIR", help="output directory [default: <run>_analysis]"),
 ]
 StrainsOpt = Annotated[
-    str, typer.Option("--strains", help="shear strains of the rose diagrams, comma-separated")
+    str,
+    typer.Option(
+        "--strains", metavar="G1,G2,...", help="shear strains of the rose diagrams, comma-separated"
+    ),
 ]
 # The choices of the analysis options (simshear.analysis.options holds the same, tested equal; it is not
 # imported here so that the command line starts without numpy). A bad value is refused by typer, exit 2.
@@ -489,10 +509,16 @@ def render(
             typer.echo(line)
 
 
+# simshear.io.export.FORMATS (tested equal; not imported here so that the command line starts fast)
+ExportFormat = Literal["vtp", "xdmf", "gsd"]
+
+
 @app.command()
 def export(
     run_file: Annotated[Path, typer.Argument(metavar="RUN", help="run file (.h5)")],
-    to: Annotated[str, typer.Option("--to", help="format: vtp (ParaView), xdmf (ParaView), gsd (OVITO)")],
+    to: Annotated[
+        ExportFormat, typer.Option("--to", help="format: vtp (ParaView), xdmf (ParaView), gsd (OVITO)")
+    ],
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="output directory [default: <run>_<format>]")
     ] = None,
@@ -503,6 +529,36 @@ def export(
     result = export_run(run_file, to, out)
     for line in result.lines():
         typer.echo(line)
+
+
+@app.command()
+def schema(
+    scene: Annotated[
+        str | None,
+        typer.Argument(metavar="SCENE", help="the scene: simple_shear, biaxial, periodic_shear, particles"),
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", "-o", metavar="DIR", help="write DIR/<scene>.schema.json (every scene without SCENE)"
+        ),
+    ] = None,
+) -> None:
+    """The JSON Schema of a scene's config, for editors (yaml-language-server) and validators: printed,
+    or with --out written as DIR/<scene>.schema.json."""
+    from simshear import reference
+
+    if out is None:
+        if scene is None:
+            raise UsageError(f"give a SCENE ({', '.join(reference.scenes())}) or --out DIR for every scene")
+        typer.echo(reference.schema_json(scene), nl=False)
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    for name in [scene] if scene is not None else reference.scenes():
+        text = reference.schema_json(name)
+        path = out / f"{name}.schema.json"
+        path.write_text(text)
+        typer.echo(f"wrote {path}")
 
 
 def _interrupt(signum, frame):  # noqa: ARG001

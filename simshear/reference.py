@@ -219,7 +219,8 @@ def config_keys(scene: str) -> list[KeyDoc]:
 
 
 def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    """Text for a markdown table cell: pipes escaped, < and > as entities (not HTML tags)."""
+    return text.replace("|", "\\|").replace("\n", " ").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def key_anchor(scene: str, key: str) -> str:
@@ -249,26 +250,31 @@ def config_markdown(scene: str) -> str:
 # Command line
 
 
-def _param_row(p) -> str:
-    import click
-
-    if isinstance(p, click.Argument):
-        name = f"`{p.human_readable_name}`"
+def _param_row(p, ctx) -> str:
+    """One row of an argument or option (typer's own click parameters)."""
+    desc = getattr(p, "type_descriptor", None)
+    choices = list(desc.choices) if desc is not None and desc.is_choice and desc.choices else []
+    if p.param_type_name == "argument":
+        name = f"`{p.display_name_raw}`"
         kind = "argument" + (", repeatable" if p.nargs == -1 else "") + ("" if p.required else ", optional")
     else:
-        names = ", ".join(f"`{o}`" for o in (*p.opts, *p.secondary_opts))
-        kind = "flag" if p.is_flag else (p.make_metavar(click.Context(click.Command("x"))) or "value")
+        name = ", ".join(f"`{o}`" for o in (*p.opts, *p.secondary_opts))
+        if getattr(p, "is_flag", False):
+            kind = "flag"
+        elif choices:
+            kind = "choice"
+        else:
+            kind = p.metavar or (p.display_type(ctx) if hasattr(p, "display_type") else "value")
         if getattr(p, "multiple", False):
             kind += ", repeatable"
-        name = names
-    help_text = getattr(p, "help", None) or ""
-    if isinstance(p.type, click.Choice):
-        help_text += (" " if help_text else "") + "(" + " \\| ".join(f"`{c}`" for c in p.type.choices) + ")"
+    help_text = _cell(getattr(p, "help", None) or "")
+    if choices:
+        help_text += " (" + " \\| ".join(f"`{getattr(c, 'value', c)}`" for c in choices) + ")"
     default = p.default
     shown = ""
     if default not in (None, False, (), []) and not callable(default) and not getattr(p, "is_flag", False):
         shown = f"`{default}`"
-    return f"| {name} | {_cell(kind)} | {shown} | {_cell(help_text)} |"
+    return f"| {name} | `{_cell(kind)}` | {shown} | {help_text} |"
 
 
 def cli_commands() -> list[tuple[str, Any]]:
@@ -283,23 +289,23 @@ def cli_commands() -> list[tuple[str, Any]]:
 
 def cli_markdown() -> str:
     """The command-line reference: the global options, then per command its usage, help and options."""
-    import click
     import typer
 
     from simshear.cli import app
 
     group = typer.main.get_command(app)
+    gctx = group.context_class(group, info_name="simshear")
     out = ["## Global options", "", "`simshear [GLOBAL OPTIONS] COMMAND [ARGS]...`", ""]
     out += ["| option | takes | default | meaning |", "|---|---|---|---|"]
-    out += [_param_row(p) for p in group.params if p.name != "help"]
+    out += [_param_row(p, gctx) for p in group.params if p.name != "help"]
     for name, cmd in cli_commands():
-        ctx = click.Context(cmd, info_name=f"simshear {name}")
+        ctx = cmd.context_class(cmd, info_name=name, parent=gctx)
         out += ["", f"## `simshear {name}`", "", "```text", cmd.get_usage(ctx).strip(), "```", ""]
         out += [inspect.cleandoc(cmd.help or ""), ""]
         params = [p for p in cmd.params if p.name != "help"]
         if params:
             out += ["| argument or option | takes | default | meaning |", "|---|---|---|---|"]
-            out += [_param_row(p) for p in params]
+            out += [_param_row(p, ctx) for p in params]
     return "\n".join(out) + "\n"
 
 
