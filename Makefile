@@ -57,11 +57,11 @@ install-chromium:
 # checked (scripts/check_links.py; links to other sites are listed, not fetched: CI has no network).
 SITE ?= site
 docs: $(STAMP)
-	$(BIN)/mkdocs build --strict --clean --site-dir $(SITE)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --clean --site-dir $(SITE)
 	$(BIN)/python scripts/check_links.py $(SITE)
 
 docs-serve: $(STAMP)
-	$(BIN)/mkdocs serve
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 # Fast suite (a few minutes on 2 cores); slow validation runs are marked `slow`.
 test: $(STAMP)
