@@ -50,7 +50,12 @@ def check(site: Path) -> tuple[list[str], set[str]]:
             if parts.scheme:
                 broken.append(f"{page.relative_to(site)}: {link} (scheme {parts.scheme!r})")
                 continue
-            target = page if not parts.path else (page.parent / unquote(parts.path)).resolve()
+            if not parts.path:
+                target = page
+            elif parts.path.startswith("/"):  # the site's root (the 404 page links so)
+                target = (site / unquote(parts.path).lstrip("/")).resolve()
+            else:
+                target = (page.parent / unquote(parts.path)).resolve()
             if target.is_dir():
                 target = target / "index.html"
             if not target.exists():

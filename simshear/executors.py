@@ -292,7 +292,7 @@ def _dask(fn, tasks, spec: Dask, on_event) -> dict[str, Outcome]:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise ConfigError(
-            "--dask needs dask.distributed, which is not installed; install the extra: pip install 'simshear[dask]'"
+            "--dask needs dask.distributed, which is not installed; install the extra: make install (from a clone), or pip install 'simshear[dask]'"
         ) from None
     out: dict[str, Outcome] = {}
     cluster = None

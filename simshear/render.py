@@ -364,7 +364,8 @@ def _movie_writer(out: Path, ext: str, fps: float):
         import imageio.v2 as imageio
     except ImportError:
         raise MissingExtraError(
-            "--movie needs imageio (and imageio-ffmpeg for .mp4): pip install 'simshear[render]'"
+            "--movie needs imageio (and imageio-ffmpeg for .mp4): make install-extras (from a clone), or "
+            "pip install 'simshear[render]'"
         ) from None
     if ext == "gif":
         # the pillow plugin takes the frame duration in ms; loop=0 repeats for ever
@@ -373,7 +374,8 @@ def _movie_writer(out: Path, ext: str, fps: float):
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
         raise MissingExtraError(
-            "--movie .mp4 needs imageio-ffmpeg: pip install 'simshear[render]' (or write a .gif)"
+            "--movie .mp4 needs imageio-ffmpeg: make install-extras (from a clone), or pip install "
+            "'simshear[render]' (or write a .gif)"
         ) from None
     # quality 8 of 10 (libx264's crf about 18): force lines stay sharp at this size
     return imageio.get_writer(

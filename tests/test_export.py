@@ -186,5 +186,6 @@ def test_export_without_its_library_names_the_pip_install(
     assert main(["export", str(tiny_run), "--to", fmt, "-o", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert f"pip install 'simshear[export]' (or pip install {package})" in err
+    assert "make install-extras (from a clone)" in err
     assert len(err.strip().splitlines()) == 1
     assert not list(tmp_path.iterdir())  # refused before writing anything

@@ -97,7 +97,8 @@ def _require(module: str, package: str, fmt: str) -> None:
         __import__(module)
     except ImportError:
         raise MissingExtraError(
-            f"--to {fmt} needs the {package} package: pip install 'simshear[export]' (or pip install {package})"
+            f"--to {fmt} needs the {package} package: make install-extras (from a clone), or pip install "
+            f"'simshear[export]' (or pip install {package})"
         ) from None
 
 
