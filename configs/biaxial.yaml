@@ -1,5 +1,5 @@
 # yaml-language-server: $schema=schema/biaxial.schema.json
-# The biaxial control test of issue 14: the paper's dense specimen (467 disks, prepared and
+# The biaxial control test: the paper's dense specimen (467 disks, prepared and
 # consolidated exactly as configs/oda_dense.yaml), brought to an isotropic 130 kPa, then compressed
 # vertically at a constant axial strain rate with the lateral walls servo-held at 130 kPa. Under this
 # proportional loading the paper's anisotropic relations (Eqs 14, 16, 21) should reduce to isotropic
@@ -13,7 +13,7 @@ specimen:
   counts: [243, 146, 78]   # 467 disks, Oda's 25:15:8 by number
   void_ratio: 0.22         # void area / solid area after the (one-dimensional) consolidation
   void_ratio_tolerance: 0.005
-  preparation: oedometric  # as the simple-shear specimen (README: Specimen)
+  preparation: oedometric  # as the simple-shear specimen (docs/explanation/specimen.md)
 walls:
   length: 0.24             # m
 material:

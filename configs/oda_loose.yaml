@@ -10,7 +10,7 @@ specimen:
   counts: [243, 146, 78]   # 467 disks, Oda's 25:15:8 by number
   void_ratio: 0.26         # void area / solid area after consolidation
   void_ratio_tolerance: 0.005
-  preparation: oedometric  # uniaxial loading with no lateral expansion, as Oda's rods (README: Specimen)
+  preparation: oedometric  # uniaxial loading with no lateral expansion, as Oda's rods (docs/explanation/specimen.md)
 walls:
   length: 0.24             # m, 50% longer than the specimen
 material:

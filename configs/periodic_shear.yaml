@@ -1,7 +1,7 @@
 # yaml-language-server: $schema=schema/periodic_shear.schema.json
-# Simple shear of a Lees-Edwards periodic cell of the paper's mix (issue 14): no walls; the height holds
+# Simple shear of a Lees-Edwards periodic cell of the paper's mix: no walls; the height holds
 # 130 kPa by servo, the images move at the shear rate; stress, strain rate and fabric of the whole cell.
-# The control test of the device's boundaries: compare with configs/oda_dense.yaml (README "Results").
+# The control test of the device's boundaries: compare with configs/oda_dense.yaml (docs/explanation/control-tests.md).
 # Larger cells: --set specimen.copies=4 (1,868 disks), 16 (7,472), ... (N = 467 x copies).
 scene: periodic_shear
 name: periodic_dense

@@ -10,7 +10,7 @@ in a box of four walls, the top one servo-controlled to
 130 kPa, gravity, local damping 0.1, random initial velocities (seeded). It uses only the public Engine
 API, so any version of simshear can record it. `compare` prints, per quantity and step count, the
 largest difference relative to the largest value (0 = bit-identical) and exits 1 above --tol.
-Used for issue 11: the one-sweep rewrite agrees with the old core to round-off (README, Architecture).
+Used for issue 11: the one-sweep rewrite agrees with the old core to round-off (docs/explanation/performance-log.md).
 """
 
 from __future__ import annotations

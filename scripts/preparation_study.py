@@ -12,7 +12,7 @@ the paper's dense mix is made (no bracketing, no shear) and its consolidated sta
 Protocols: ``oedometric`` and ``deposition`` (simshear's ``specimen.preparation``), ``radius_expansion``,
 and ``oedometric+cyclic``: the oedometric compression followed by small-amplitude cyclic simple shear
 of the side walls (top wall following, servo on) at the compaction friction, a densification tried and
-not kept (see the README's Specimen section).
+not kept (see docs/explanation/specimen.md).
 
     python scripts/preparation_study.py -o docs/preparation [--seeds 4] [--quick]
 

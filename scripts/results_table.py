@@ -1,4 +1,4 @@
-"""The README's results tables from the ensemble analyses of the paper's tests.
+"""The results tables of docs/explanation/results.md from the ensemble analyses of the paper's tests.
 
     python scripts/results_table.py LABEL=DIR [LABEL=DIR ...]
 

@@ -1,6 +1,6 @@
 """What rolling resistance does to the paper's dense test: realisations (seeds) x rolling friction mu_r,
 on the same specimens (the preparation and consolidation run without rolling resistance), and the
-README's table of the results with paired differences.
+table of the results with paired differences (docs/explanation/rolling.md).
 
     python scripts/rolling_study.py --seeds 8 --mu 0,0.05,0.1 -o out/rolling     # runs what is missing
     python scripts/rolling_study.py --seeds 8 --mu 0,0.05,0.1 -o out/rolling --table-only

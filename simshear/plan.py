@@ -25,7 +25,7 @@ BYTES_PER_PARTICLE = 1600
 #: (8 fields, 80 B each); the file budget is MAX_FILE_BYTES
 FRAME_BYTES_PER_PARTICLE = 216
 MAX_FILE_BYTES = 10 * 2**30
-#: cost of a particle-step on one core [s] (README, Performance: 0.034-0.040 us); a scene's plan adds
+#: cost of a particle-step on one core [s] (docs/explanation/performance.md: 0.034-0.040 us); a scene's plan adds
 #: its own pure-Python work (e.g. placing disks)
 STEP_COST_S = 0.04e-6
 
