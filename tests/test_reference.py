@@ -155,7 +155,9 @@ def test_validate_takes_several_files(tmp_path):
 
 
 def test_shell_completion_is_offered():
-    r = _cli("--show-completion", "bash")
-    assert r.returncode == 0 and "_simshear_completion" in r.stdout
+    # the shell is detected from the parent processes: run it from bash, as a user would
+    r = subprocess.run(["bash", "-c", f"'{sys.executable}' -m simshear --show-completion"], capture_output=True,
+                       text=True, cwd=ROOT, timeout=120, check=False)  # fmt: skip
+    assert r.returncode == 0 and "_simshear_completion" in r.stdout, r.stderr
     r = _cli("--help")
     assert "--install-completion" in r.stdout
