@@ -2,7 +2,7 @@
 every `simshear ...` command written inline parses.
 
 A page's blocks run in order, as a reader would type them, from a scratch folder laid out like the root
-of a clone: `scripts/` (the clone's), `configs/schema/` and `configs/*.yaml`, which are SMALL versions of
+of a clone: `scripts/` (the clone's), `.venv` (the tests' environment), `configs/schema/` and `configs/*.yaml`, which are SMALL versions of
 the shipped configs (the same scene and name, a few dozen disks, a short shear: `TINY` below), so that
 the fast suite stays fast. What is changed beyond the configs, so that a page about 64 specimens does
 not run 64 (`SUBSTITUTIONS`): `--seeds N` and `-r N` above 3 become 3 and 2, loops over seeds run the
@@ -134,6 +134,9 @@ def _scratch(tmp_path: Path) -> dict[str, str]:
         (tmp_path / "configs" / path.name).write_text(yaml.safe_dump(small, sort_keys=False))
     (tmp_path / "configs" / "schema").symlink_to(ROOT / "configs" / "schema")
     (tmp_path / "scripts").symlink_to(ROOT / "scripts")
+    venv = Path(sys.prefix)  # `source .venv/bin/activate` activates the environment the tests run in
+    if (venv / "bin" / "activate").is_file():
+        (tmp_path / ".venv").symlink_to(venv)
     fake = tmp_path / ".bin"
     fake.mkdir()
     (fake / "sbatch").write_text(FAKE_SBATCH)
