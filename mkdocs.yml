@@ -90,6 +90,7 @@ nav:
       - Architecture: explanation/architecture.md
       - "Data: preparation study": preparation/preparation.md
       - "Data: accuracy study": study/README.md
+      - "A study's runs": study/runs.md
       - "Data: study table": study/study.md
       - "Data: convergence": study/convergence.md
   - Development: development.md

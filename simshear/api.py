@@ -21,6 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from pydantic import BaseModel
+
 from simshear.errors import ConfigError
 
 __all__ = ["Analysis", "RunFile", "Summary", "analyze", "load_config", "open_run", "resume", "run"]
@@ -70,8 +73,6 @@ def load_config(source, overrides: Mapping[str, Any] | Sequence[str] | None = No
     `--set` takes them. Keywords are overrides too, with `__` for the dots: `shear__friction=0.3`,
     `seed=2`. Validated exactly as `simshear validate` does; raises `ConfigError` naming the key, the
     value and what is allowed."""
-    from pydantic import BaseModel
-
     from simshear import config as cfgmod
 
     items = _override_items(overrides, keywords)
@@ -187,7 +188,6 @@ class RunFile:
         """The series as a pandas DataFrame, one row per record: the columns of `series.csv` in its
         order, angles in degrees, everything else in SI units (for a scene without shear, its
         observables). `simshear analyze` writes the same numbers to series.csv."""
-        import numpy as np
         import pandas as pd
 
         cols, order, deg = self._columns()
@@ -201,7 +201,6 @@ class RunFile:
         `time` and `step` as coordinates (`ds.swap_dims(record="shear_strain")` indexes by strain), the
         `series.csv` columns as variables (angles in degrees, attribute `units`) and the raw tensor
         observables (stress, strain_rate: dimensions record, i, j; SI units)."""
-        import numpy as np
         import xarray as xr
 
         cols, order, deg = self._columns()

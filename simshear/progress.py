@@ -14,6 +14,10 @@ import sys
 import time as wallclock
 from typing import Any, TextIO
 
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from simshear.errors import UsageError
+
 MODES = ("auto", "bar", "jupyter", "lines", "off")
 
 
@@ -76,8 +80,6 @@ class Bar(Off):
         self.task = None
 
     def __enter__(self):
-        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
         self.bar = Progress(
             TextColumn("{task.fields[stage]}"),
             BarColumn(),
@@ -186,8 +188,6 @@ def display(mode: str | bool = "auto", interval: float = 30.0, stream: TextIO | 
     if mode is False or mode is None:
         mode = "off"
     if mode not in MODES:
-        from simshear.errors import UsageError
-
         raise UsageError(f"progress {mode!r}: allowed: {', '.join(MODES)}")
     if mode == "auto":
         out = stream or sys.stderr

@@ -16,27 +16,27 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
+import typer
+
+import simshear
+from simshear import __version__
+from simshear.cli import app
+from simshear.config import MODELS, SCENES
+from simshear.errors import UsageError
+
 JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
 
 def scenes() -> tuple[str, ...]:
     """The scene names, in the order of the config union."""
-    from simshear.config import SCENES
-
     return SCENES
 
 
 def config_schema(scene: str) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of one scene's config, as editors and validators read it."""
-    from simshear.config import MODELS
-
     if scene not in MODELS:
-        from simshear.errors import UsageError
-
         raise UsageError(f"scene {scene!r}: unknown; allowed: {', '.join(MODELS)}")
     schema = MODELS[scene].model_json_schema()
-    from simshear import __version__
-
     return {
         "$schema": JSON_SCHEMA_DIALECT,
         "title": f"simshear {scene} config",
@@ -279,20 +279,12 @@ def _param_row(p, ctx) -> str:
 
 def cli_commands() -> list[tuple[str, Any]]:
     """(name, click command) of every `simshear` command, in the app's order."""
-    import typer
-
-    from simshear.cli import app
-
     group = typer.main.get_command(app)
     return [(name, group.commands[name]) for name in group.commands]
 
 
 def cli_markdown() -> str:
     """The command-line reference: the global options, then per command its usage, help and options."""
-    import typer
-
-    from simshear.cli import app
-
     group = typer.main.get_command(app)
     gctx = group.context_class(group, info_name="simshear")
     out = ["## Global options", "", "`simshear [GLOBAL OPTIONS] COMMAND [ARGS]...`", ""]
@@ -315,8 +307,6 @@ def cli_markdown() -> str:
 
 def api_markdown() -> str:
     """The reference of the top-level Python API (`simshear.__all__`): signature and docstring."""
-    import simshear
-
     out: list[str] = []
     for name in simshear.__all__:
         if name == "__version__":

@@ -60,7 +60,7 @@ import math
 import signal
 import sys
 import time as wallclock
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -441,7 +441,7 @@ def _run_settings(
     plan, by_label = sweep_plan(sp, base, config_path, runs_dir, replicas)
     failed = _prepare_specimens(plan, quiet)
     runnable = [r for r in plan.runs if r.config.specimen_key() not in failed]
-    sub = SweepPlan(plan.base, plan.out_dir, plan.keys, runnable)
+    sub = SweepPlan(plan.base, plan.out_dir, plan.keys, [replace(r, index=i) for i, r in enumerate(runnable)])
     result = run_sweep(
         sub, executor or Local(1), retry_failed, quiet, write_csv=False, summaries=False, what="study"
     )

@@ -5,9 +5,11 @@ law is applied in one pair sweep and one wall sweep, and functions stay short en
   them: no upward import (a test plants one in a copy of the package and sees it refused); an import
   under `if TYPE_CHECKING:` is a type, not a dependency, and is not counted;
 - imports inside functions only where they keep an optional dependency optional (`OPTIONAL`), and in
-  the command line (`cli.py`), which imports each command's library when the command runs, so that
-  `simshear analyze`, `render` and `export` never load numba (checked by running `analyze`) and the
-  start-up window in which SIGTERM is answered by a plain exit stays short;
+  the entry points (`ENTRY_POINTS`: the package's lazy names, the command line, the Python API), which
+  import each command's library when it is called, so that `import simshear`, `simshear analyze`,
+  `render` and `export` never load numba (checked by running `analyze`) and the start-up window in
+  which SIGTERM is answered by a plain exit stays short; those imports are the entry points' own and
+  not counted as layers;
 - no module imports a private name (`_x`) of another;
 - `simshear.core` and `simshear.scenes` import nothing from `simshear.analysis` (the analysis reads run
   files; what a scene measures while it runs lives in `simshear.measure`);
@@ -33,8 +35,9 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "simshear"
 SOURCES = sorted(PKG.rglob("*.py"))
 
-#: the layers of README "Architecture", lowest first: name -> the modules in it (a module belongs to the
-#: layer of its longest matching prefix; `simshear` alone is the package's version)
+#: the layers of docs/explanation/architecture.md, lowest first: name -> the modules in it (a module
+#: belongs to the layer of its longest matching prefix; `simshear` alone is the package itself, its
+#: version)
 LAYERS = {
     "base": ("simshear", "simshear.errors", "simshear.directions", "simshear.signals"),
     "core": ("simshear.core",),
@@ -53,6 +56,9 @@ LAYERS = {
         "simshear.executors",
         "simshear.sweep",
         "simshear.study",
+        "simshear.progress",
+        "simshear.api",
+        "simshear.reference",
         "simshear.cli",
         "simshear.__main__",
     ),
@@ -74,7 +80,21 @@ ALLOWED = {
     "commands": set(LAYERS) - {"commands"},
 }
 #: the optional dependencies (extras) that a function may import where it needs them
-OPTIONAL = ("dask", "vtkmodules", "gsd", "imageio", "imageio_ffmpeg")
+#: (fcntl and msvcrt: the platform's file lock, one of the two exists)
+OPTIONAL = (
+    "dask",
+    "vtkmodules",
+    "gsd",
+    "imageio",
+    "imageio_ffmpeg",
+    "pandas",
+    "xarray",
+    "IPython",
+    "fcntl",
+    "msvcrt",
+)
+#: the entry points, which import each command's library in the function that calls it
+ENTRY_POINTS = ("simshear", "simshear.cli", "simshear.api")
 
 
 def _tree(path: Path) -> ast.Module:
@@ -101,7 +121,8 @@ def _layer(module: str) -> str:
     best, depth = None, -1
     for name, prefixes in LAYERS.items():
         for p in prefixes:
-            if (module == p or module.startswith(p + ".")) and p.count(".") > depth:
+            inside = module == p or (p != "simshear" and module.startswith(p + "."))
+            if inside and p.count(".") > depth:
                 best, depth = name, p.count(".")
     if best is None:
         raise AssertionError(f"{module}: in no layer of LAYERS; add it to the table (and README)")
@@ -144,8 +165,10 @@ def layer_violations(root: Path = PKG) -> list[str]:
     for path in sorted(root.rglob("*.py")):
         mod = _module_name(root, path)
         layer = _layer(mod)
-        for line, imported, _, _ in _runtime_imports(_tree(path), root):
+        for line, imported, in_function, _ in _runtime_imports(_tree(path), root):
             if imported != "simshear" and not imported.startswith("simshear."):
+                continue
+            if in_function and mod in ENTRY_POINTS:
                 continue
             to = _layer(imported)
             if to != layer and to not in ALLOWED[layer]:
@@ -176,11 +199,11 @@ def test_an_upward_import_planted_in_a_copy_of_the_package_is_refused(tmp_path):
 def test_imports_inside_functions_keep_optional_dependencies_optional():
     bad = []
     for path in SOURCES:
-        in_cli = path.name == "cli.py" and path.parent == PKG
+        entry = _module_name(PKG, path) in ENTRY_POINTS
         for line, imported, in_function, _ in _runtime_imports(_tree(path), PKG):
             if not in_function or imported.split(".")[0] in OPTIONAL:
                 continue
-            if in_cli and imported.startswith("simshear"):
+            if entry and imported.startswith("simshear"):
                 continue
             bad.append(f"{path.relative_to(PKG)}:{line}: {imported}")
     assert not bad

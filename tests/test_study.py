@@ -310,6 +310,16 @@ def test_study_with_replicas(tmp_path):
     assert float(row["se_l2_qp"]) >= 0 and row["replicas"] == "2"
 
 
+def test_a_specimen_that_cannot_be_made_fails_its_rows_only(tmp_path):
+    # half the tiny mix cannot reach its void ratio: that specimen's runs are not started, its row says
+    # why, and the other settings run (the sweep of the study runs what can be run)
+    res = study.run_study(TINY, ["particles=0.5,1"], tmp_path, overrides=SHORT, quiet=True)
+    by = {r.value: r for r in res.rows}
+    assert by[0.5].status == "failed" and by[0.5].message.startswith("preparation:")
+    assert by[1.0].status == "ok" and res.reference.status == "ok"
+    assert sorted(names(tmp_path / "runs")) == ["floor", "reference"]  # particles=1 is the reference
+
+
 def test_replicas_below_one_exit_2(tmp_path):
     p = _study_cli(TINY, "--replicas", "0", "-o", str(tmp_path))
     assert p.returncode == 2 and "--replicas" in p.stderr and "Traceback" not in p.stderr
