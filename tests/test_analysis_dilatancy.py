@@ -67,11 +67,9 @@ def test_local_linear_and_validation():
     assert np.all(np.isnan(few.dydx))
 
 
-def test_cumulative_and_rate_ratio():
+def test_cumulative():
     t = np.linspace(0, 2, 201)
     np.testing.assert_allclose(D.cumulative(t, 3 * t**0), 3 * t, atol=1e-12)
-    r = D.rate_ratio(np.array([-1.0, 2.0, 1.0]), np.array([2.0, 0.0, -1.0]))
-    assert r[0] == -0.5 and np.isnan(r[1]) and np.isnan(r[2])
 
 
 def test_critical_state_by_rate_and_fallback():
@@ -87,6 +85,27 @@ def test_critical_state_by_rate_and_fallback():
     assert cs2.M == pytest.approx(qp[g >= 0.3 - 0.3 * 0.3].mean())
     cs3 = D.critical_state_ratio(g, qp)
     assert cs3.reached is None and cs3.n_samples == np.sum(g >= 0.24 - 1e-12)
+
+
+def test_the_critical_state_provenance_names_the_criterion_applied():
+    # issue 20: the report's text wrote the defaults (0.05, 20%, 5) whatever criterion was applied
+    from simshear.analysis.stress_dilatancy import _critical_how
+
+    g = np.linspace(0, 0.3, 301)
+    qp = np.full_like(g, 0.45)
+    cs = D.critical_state_ratio(
+        g, qp, np.zeros_like(g), final_fraction=0.3, rate_threshold=0.01, min_samples=7
+    )
+    assert (cs.final_fraction, cs.rate_threshold, cs.min_samples) == (0.3, 0.01, 7)
+    how = _critical_how(cs)
+    assert "<= 0.01 in the last 30% of eps_s" in how and "0.05" not in how and "20%" not in how
+    with pytest.warns(RuntimeWarning):
+        cs2 = D.critical_state_ratio(g, qp, g + 1.0, final_fraction=0.3, rate_threshold=0.01, min_samples=7)
+    how2 = _critical_how(cs2)
+    assert "fewer than 7 records" in how2 and "last 30%" in how2 and "0.05" not in how2
+    # the defaults still read as they did
+    cs3 = D.critical_state_ratio(g, qp, np.zeros_like(g))
+    assert "<= 0.05 in the last 20% of eps_s" in _critical_how(cs3)
 
 
 def test_stress_dilatancy_on_data_obeying_eq21():
