@@ -221,10 +221,30 @@ FormatOpt = Annotated[
 ]
 
 
-def _analyze(parts, runs, out, strains, bins, region, fmt) -> None:
+PARTS_ALL = ("series", "fabric", "qp", "dilatancy")
+FiguresOpt = Annotated[
+    Literal["auto", "all", "ensemble", "none"],
+    typer.Option(
+        "--figures",
+        help="what is drawn: 'all', 'ensemble' (only the ensembles' and the sweep's figures), 'none'; "
+        "'auto': 'ensemble' for a sweep directory or realisations, else 'all'",
+    ),
+]
+AnalysisJobsOpt = Annotated[
+    int, typer.Option("--jobs", "-j", help="worker processes for the runs (1: in this process)")
+]
+NoCacheOpt = Annotated[
+    bool,
+    typer.Option("--no-cache", help="compute every run's numbers, neither reading nor writing the cache"),
+]
+
+
+def _analyze(parts, runs, out, strains, bins, region, fmt, figures="auto", jobs=1, no_cache=False) -> None:
     from simshear.analysis.report import analyze_runs, parse_options
+    from simshear.executors import check_jobs
 
     opts = parse_options(strains=strains, bins=bins, region=region, formats=fmt or ["png"])
+    opts.update(figures=figures, jobs=check_jobs(jobs), cache=not no_cache)
     if any(p.is_dir() for p in runs):  # a sweep directory: its own analysis (issue 12)
         from simshear.analysis.sweep import analyze_sweep
 
@@ -245,10 +265,13 @@ def analyze(
     bins: BinsOpt = 10.0,
     region: RegionOpt = "circle",
     fmt: FormatOpt = None,
+    figures: FiguresOpt = "auto",
+    jobs: AnalysisJobsOpt = 1,
+    no_cache: NoCacheOpt = False,
 ) -> None:
     """The paper's whole analysis: series.csv, summary.json and Figs 4, 5, 7-13; runs that differ only in
     seed (and name) also get an ensemble section: mean +- standard error and the paper's findings."""
-    _analyze(("series", "fabric", "qp", "dilatancy"), runs, out, strains, bins, region, fmt)
+    _analyze(PARTS_ALL, runs, out, strains, bins, region, fmt, figures, jobs, no_cache)
 
 
 @app.command()
@@ -259,9 +282,12 @@ def fabric(
     bins: BinsOpt = 10.0,
     region: RegionOpt = "circle",
     fmt: FormatOpt = None,
+    figures: FiguresOpt = "auto",
+    jobs: AnalysisJobsOpt = 1,
+    no_cache: NoCacheOpt = False,
 ) -> None:
     """Contact-normal and contact-force distributions, Fourier fits and rose diagrams (Figs 7-11)."""
-    _analyze(("series", "fabric"), runs, out, strains, bins, region, fmt)
+    _analyze(("series", "fabric"), runs, out, strains, bins, region, fmt, figures, jobs, no_cache)
 
 
 @app.command()
@@ -272,9 +298,12 @@ def qp(
     bins: BinsOpt = 10.0,
     region: RegionOpt = "circle",
     fmt: FormatOpt = None,
+    figures: FiguresOpt = "auto",
+    jobs: AnalysisJobsOpt = 1,
+    no_cache: NoCacheOpt = False,
 ) -> None:
     """The stress-force-fabric decomposition of q/p: measured vs Eq 14 vs Eq 16 (Fig 12)."""
-    _analyze(("series", "qp"), runs, out, strains, bins, region, fmt)
+    _analyze(("series", "qp"), runs, out, strains, bins, region, fmt, figures, jobs, no_cache)
 
 
 @app.command()
@@ -285,9 +314,35 @@ def dilatancy(
     bins: BinsOpt = 10.0,
     region: RegionOpt = "circle",
     fmt: FormatOpt = None,
+    figures: FiguresOpt = "auto",
+    jobs: AnalysisJobsOpt = 1,
+    no_cache: NoCacheOpt = False,
 ) -> None:
     """Stress-dilatancy: d eps_v / d eps_s against q/p beside Eq 21 and Taylor's Eq 22 (Fig 13)."""
-    _analyze(("series", "dilatancy"), runs, out, strains, bins, region, fmt)
+    _analyze(("series", "dilatancy"), runs, out, strains, bins, region, fmt, figures, jobs, no_cache)
+
+
+@app.command()
+def figures(
+    dirs: Annotated[
+        list[Path],
+        typer.Argument(
+            metavar="DIR...",
+            help="analysis output directories: one run's (series.csv, summary.json) or several runs'",
+        ),
+    ],
+    fmt: FormatOpt = None,
+) -> None:
+    """Draw the figures of analysed runs again from their series.csv, summary.json and roses.json,
+    without recomputing: every figure of one run (Figs 4, 5, 7-13, and the specimen pictures when the
+    run file is still where summary.json says), into its directory."""
+    from simshear.analysis.options import parse_options
+    from simshear.analysis.redraw import redraw
+
+    formats = parse_options(formats=fmt or ["png"])["formats"]
+    for d in dirs:
+        for line in redraw(d, formats).lines():
+            typer.echo(line)
 
 
 JobsOpt = Annotated[

@@ -146,7 +146,7 @@ def test_two_runs_overlay(tiny_run, tmp_path):
     other = tmp_path / "copy.h5"
     shutil.copy(tiny_run, other)
     out = tmp_path / "both"
-    res = report.analyze_runs([tiny_run, other], out)
+    res = report.analyze_runs([tiny_run, other], out, figures="all")  # realisations: "auto" draws no run's
     labels = [ra.label for ra in res.runs]
     assert labels == ["tiny", "tiny-2"]
     for name in ("fig04_stress_strain", "fig10_anisotropy", "fig12_stress_fabric", "fig13_stress_dilatancy"):

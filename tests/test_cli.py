@@ -120,9 +120,11 @@ def test_analyze_option_choices_accept_what_they_accepted(tmp_path, monkeypatch)
     assert main(["analyze", run, *args]) == 0
     assert main(["analyze", run, "--bins", "10.0"]) == 0
     assert main(["fabric", run]) == 0
-    (_, _, _, _, bins, region, fmt), (*_, bins2, _, _), (*_, bins3, region3, fmt3) = seen
+    assert main(["qp", run, "--figures", "none", "-j", "2", "--no-cache"]) == 0
+    (_, _, _, _, bins, region, fmt), (*_, bins2, _, _), (*_, bins3, region3, fmt3) = (a[:7] for a in seen[:3])
     assert (bins, region, fmt) == (7.5, "all", ["png", "pdf", "svg"])
     assert bins2 == 10.0 and (bins3, region3, fmt3) == (10.0, "circle", None)
+    assert [a[7:] for a in seen] == [("auto", 1, False)] * 3 + [("none", 2, True)]
 
 
 def test_analyze_option_choices_are_those_of_the_library():
@@ -132,6 +134,7 @@ def test_analyze_option_choices_are_those_of_the_library():
     from simshear.analysis import options
 
     assert typing.get_args(cli.Region) == options.REGIONS
+    assert typing.get_args(typing.get_args(cli.FiguresOpt)[0]) == options.FIGURES
     assert cli.FORMAT_CHOICES == options.FORMATS
     assert cli.BIN_CHOICES == options.BIN_CHOICES
     assert all(options.bin_width(180 / n) == 180 / n for n in range(3, 181))

@@ -15,12 +15,14 @@ from simshear.errors import ConfigError
 
 __all__ = [
     "ESTIMATORS",
+    "FIGURES",
     "FORMATS",
     "MAX_STRAINS",
     "MIN_BIN_DEG",
     "PARTS",
     "REGIONS",
     "bin_width",
+    "check_figures",
     "figure_format",
     "parse_options",
 ]
@@ -34,6 +36,12 @@ MIN_BIN_DEG = 1.0
 FORMATS = ("png", "pdf", "svg")
 REGIONS = ("circle", "all")
 ESTIMATORS = ("binned", "tensor")
+#: what is drawn (``--figures``): ``all`` every figure (each run's Figs 4, 5, 7-13 and specimen pictures,
+#: several runs overlaid, the ensembles' bands, a sweep's figures); ``ensemble`` only the figures of
+#: groups of runs (the ensembles' bands and a sweep's figures); ``none`` no figure; ``auto`` ``all``
+#: unless a sweep is analysed or realisations are averaged, then ``ensemble``. Tables, summaries and
+#: series are written whatever is drawn.
+FIGURES = ("auto", "all", "ensemble", "none")
 #: the bin widths [deg] that are whole numbers (any 180 / n with 3 <= n <= 180 is allowed)
 BIN_CHOICES = tuple(b for b in range(1, 61) if 180 % b == 0)
 BINS_ALLOWED = "e.g. 1, 2, 5, 6, 9, 10, 12, 15, 18, 20, 30, 36, 45, 60"
@@ -50,6 +58,13 @@ def bin_width(value) -> float | None:
     if not (math.isfinite(n_half) and abs(n_half - round(n_half)) < 1e-9 and round(n_half) >= 3):
         return None
     return b
+
+
+def check_figures(value: str) -> str:
+    """``value`` if it is one of :data:`FIGURES`, else :class:`ConfigError` naming it."""
+    if value not in FIGURES:
+        raise ConfigError(f"--figures {value!r}: allowed: {', '.join(FIGURES)}", "options")
+    return value
 
 
 def figure_format(value) -> str | None:

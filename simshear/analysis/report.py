@@ -31,28 +31,30 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from simshear.analysis.ensemble import Ensemble, ensemble_statistics, group_realisations, write_ensemble
-from simshear.analysis.fabric import FabricResult
 from simshear.analysis.inertial import QUASI_STATIC_I, inertial_number, run_inertial_number
 from simshear.analysis.initial_state import initial_state_markdown
 from simshear.analysis.options import (
     ESTIMATORS,
+    FIGURES,
     FORMATS,
     MAX_STRAINS,
     MIN_BIN_DEG,
     PARTS,
     REGIONS,
+    check_figures,
     parse_options,
 )
+from simshear.analysis.per_run import RunAnalysis, analyze_run, figures_task, run_task
 from simshear.analysis.printout import ensemble_lines, run_lines
-from simshear.analysis.roses import MIN_FIT_CONTACTS, rose_diagrams
+from simshear.analysis.roses import MIN_FIT_CONTACTS
 from simshear.analysis.runs import (
     fabric_frames,
     frame_fabric,
@@ -67,22 +69,20 @@ from simshear.analysis.series import (
     SERIES_FIRST,
     STORED_BIN_DEG,
     SeriesTable,
-    flat_columns,
     series_table,
-    write_fabric_frames_csv,
     write_series_csv,
 )
-from simshear.analysis.spec import analysis_spec
 from simshear.analysis.stress_dilatancy import DILATANCY_DEFAULT, DILATANCY_M_GRID, derivative_window
-from simshear.analysis.summary import json_ready, observables_summary, run_summary, summarize
-from simshear.errors import ConfigError
-from simshear.io.hdf5 import check_series, read_run
+from simshear.analysis.summary import json_ready, summarize
+from simshear.errors import ConfigError, RunFileError, SimshearError, UsageError
+from simshear.io.hdf5 import read_run
 
 __all__ = [
     "DILATANCY_DEFAULT",
     "DILATANCY_M_GRID",
     "ESTIMATORS",
     "FABRIC_COLUMNS",
+    "FIGURES",
     "FORMATS",
     "MAX_STRAINS",
     "MIN_BIN_DEG",
@@ -121,93 +121,14 @@ _finite = json_ready  # the name simshear.sweep imports
 
 
 # ---------------------------------------------------------------------------------------------
-# One run
-
-
-@dataclass
-class RunAnalysis:
-    """Everything computed for one run file. ``table`` is None for a run without shear (particles scene)."""
-
-    path: Path
-    label: str
-    scene: str
-    status: dict[str, Any]
-    table: SeriesTable | None
-    summary: dict[str, Any]
-    roses: list[dict] = field(default_factory=list)
-    rose_fabrics: list[tuple[float, int, float, FabricResult]] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)
-    files: list[Path] = field(default_factory=list)
-    observable_columns: dict[str, np.ndarray] | None = None  # scenes without shear: the raw series
-    frames: list | None = None  # fabric_frames(...) when computed
-    run: Any = None  # the simshear.io.hdf5.Run read
-
-
-def analyze_run(
-    path,
-    strains: Sequence[float] = (0.0, 0.04, 0.09, 0.13),
-    bins: float = 10.0,
-    region: str = "circle",
-    estimator: str = "binned",
-) -> RunAnalysis:
-    """Read one run file and compute its series table, rose-diagram fabrics and summary (no writing).
-
-    Raises RunFileError for a file that is damaged, partial or interleaved (steps or strains out of
-    order, non-finite strains), naming what is wrong, or of a scene the analysis does not know."""
-    with reading(path):
-        run = read_run(path)
-        check_series(run)
-        if not analysis_spec(run.scene).shear:
-            return _observables_analysis(run)
-        return _shear_analysis(run, strains, bins, region, estimator)
-
-
-def _observables_analysis(run) -> RunAnalysis:
-    """A scene without shear: its observables as series.csv columns and a short summary."""
-    label = run_label(run)
-    status = run_status(run)
-    obs = observables(run)
-    columns = flat_columns(obs)
-    records = len(next(iter(columns.values()))) if columns else 0
-    summary = observables_summary(run, obs, status, records).as_dict()
-    note = (
-        f"{label}: scene '{run.scene}' supports only series.csv of its observables "
-        "(no fabric, q/p or dilatancy figures)"
-    )
-    return RunAnalysis(
-        run.path, label, run.scene, status, None, summary, notes=[note], observable_columns=columns, run=run
-    )
-
-
-def _shear_analysis(run, strains, bins, region, estimator) -> RunAnalysis:
-    """A sheared specimen: series table, rose-diagram fabrics and summary."""
-    frames = None
-    if bins != STORED_BIN_DEG or f"fabric_{region}" not in run.series:
-        frames = fabric_frames(run, bins, region)
-    table = series_table(run, region, estimator, bins, frames=frames)
-    notes = list(table.notes)
-    roses, rose_fabrics = rose_diagrams(run, table, frames, strains, bins, region, notes)
-    if "a" in table and np.any(np.asarray(table["a"]) > 1.0):
-        k = int(np.argmax(np.asarray(table["a"]) > 1.0))
-        notes.append(
-            f"the contact-normal anisotropy a exceeds 1 from gamma = {float(table['shear_strain'][k]):.4g} "
-            "(no distribution has a > 1): too few contacts for a Fourier fit; the fabric series is meaningless there"
-        )
-    status = run_status(run)
-    summary = run_summary(run, table, roses, status, notes).as_dict()
-    return RunAnalysis(
-        run.path, run_label(run), run.scene, status, table, summary, roses, rose_fabrics, notes,
-        frames=frames, run=run,
-    )  # fmt: skip
-
-
-# ---------------------------------------------------------------------------------------------
 # Several runs
 
 
 @dataclass
 class AnalysisResult:
-    """What :func:`analyze_runs` did: the per-run analyses, the output directory and the files written."""
+    """What :func:`analyze_runs` did: the per-run analyses, the output directory and the files written;
+    ``computed`` and ``cached``: the run files whose numbers were computed and read from the cache;
+    ``figures``: what was drawn (one of ``all``, ``ensemble``, ``none``)."""
 
     runs: list[RunAnalysis]
     out: Path
@@ -215,13 +136,23 @@ class AnalysisResult:
     parts: tuple[str, ...]
     ensembles: list[tuple[str, Ensemble]] = field(default_factory=list)  # (label, statistics) per group
     notes: list[str] = field(default_factory=list)  # why runs were not averaged
+    computed: list[Path] = field(default_factory=list)
+    cached: list[Path] = field(default_factory=list)
+    cache_notes: list[str] = field(default_factory=list)  # entries not used, numbers not cached
+    figures: str = "all"
 
     def lines(self) -> list[str]:
         """A short human summary, one line per fact (:mod:`simshear.analysis.printout`)."""
         out = [line for ra in self.runs for line in run_lines(ra, self.parts)]
         for label, ens in self.ensembles:
             out.extend(ensemble_lines(label, ens))
-        out.extend(f"note: {n}" for n in self.notes)
+        out.extend(f"note: {n}" for n in self.notes + self.cache_notes)
+        if self.cached:
+            out.append(
+                f"numbers of {len(self.cached)} of {len(self.runs)} runs read from the cache beside them"
+            )
+        if self.figures != "all":
+            out.append(f"figures: {self.figures} (per-run figures: --figures all, or simshear figures DIR)")
         out.append(f"wrote {len(self.files)} files to {self.out}")
         return out
 
@@ -245,37 +176,152 @@ def analyze_runs(
     region: str = "circle",
     formats: Sequence[str] = ("png",),
     estimator: str = "binned",
+    figures: str = "auto",
+    jobs: int = 1,
+    cache: bool = True,
+    executor=None,
 ) -> AnalysisResult:
-    """Analyse run files and write series.csv, fabric_frames.csv, summary.json and the figures of
-    ``parts`` (subset of :data:`PARTS`) into ``out`` (layout in the module docstring).
+    """Analyse run files and write series.csv, fabric_frames.csv, roses.json, summary.json and the
+    figures of ``parts`` (subset of :data:`PARTS`) into ``out`` (layout in the module docstring).
 
-    Options as returned by :func:`parse_options`. Raises :class:`RunFileError` for a file that is not a
-    simshear run, :class:`ConfigError` for invalid options.
+    Options as returned by :func:`parse_options`; ``figures``: what is drawn (:data:`FIGURES`);
+    ``jobs``: worker processes for the runs (1: in this process), or ``executor`` an
+    :mod:`simshear.executors` spec; the files are the same either way. ``cache``: read and write each
+    run's numbers in the cache beside it (:mod:`simshear.analysis.cache`). Raises :class:`RunFileError`
+    for a file that is not a simshear run, :class:`ConfigError` for invalid options.
     """
+    from simshear.executors import Local, check_jobs
+
     paths = [Path(p) for p in paths]
     if not paths:
         raise ConfigError("no run file given")
     bad = [p for p in parts if p not in PARTS]
     if bad:
         raise ConfigError(f"parts {bad}: allowed: {', '.join(PARTS)}")
+    figures = check_figures(figures)
     opts = parse_options(",".join(repr(float(s)) for s in strains), bins, region, list(formats))
-    analyses = [analyze_run(p, opts["strains"], opts["bins"], opts["region"], estimator) for p in paths]
-    with reading(paths[0] if len(paths) == 1 else ", ".join(map(str, paths))):
-        return _write_all(analyses, paths, out, parts, opts)
+    spec = executor if executor is not None else Local(check_jobs(jobs))
+    out = Path(out) if out is not None else paths[0].with_name(paths[0].stem + "_analysis")
+    out.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    try:
+        return _analyze(paths, out, stage, tuple(parts), opts, estimator, figures, spec, cache)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
-def _write_run_files(ra: RunAnalysis, d: Path, parts, opts) -> None:
-    """series.csv (and fabric_frames.csv) of one run in ``d``."""
-    d.mkdir(parents=True, exist_ok=True)
-    if ra.table is None:
-        ra.files.append(write_series_csv(ra.observable_columns, d / "series.csv", degrees=()))
+def _execute(fn, tasks: list[tuple[str, tuple]], spec) -> list[dict[str, Any]]:
+    """``fn(*args)`` for each task, in this process (one job) or by the executor ``spec``; the results in
+    the order of the tasks. The first error (in that order) is raised as the error it was."""
+    from simshear.executors import Local, execute
+
+    if isinstance(spec, Local) and (spec.jobs == 1 or len(tasks) <= 1):
+        results = [fn(*args) for _, args in tasks]
     else:
-        ra.files.append(write_series_csv(ra.table.columns, d / "series.csv", SERIES_FIRST))
-        if "fabric" in parts:
-            if ra.frames is None:
-                ra.frames = fabric_frames(ra.run, opts["bins"], opts["region"])
-            ra.files.append(write_fabric_frames_csv(ra.frames, d / "fabric_frames.csv"))
-    ra.summary["output"] = str(d)
+        outcomes = execute(fn, tasks, spec)
+        results = []
+        for key, _ in tasks:
+            o = outcomes.get(key)
+            if o is None or o.status != "ok":
+                why = "not run" if o is None else f"{o.status}: {o.message}"
+                raise RunFileError(f"analysis task {key}: {why}")
+            results.append(o.value)
+    for r in results:
+        if "error" in r:
+            raise _ERRORS.get(r["error"], _TaskError)(r["message"], r["exit_code"])
+    return results
+
+
+class _TaskError(SimshearError):
+    """An error a task returned, with its exit code."""
+
+    def __init__(self, message: str, exit_code: int = 1):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+class _RunFileError(RunFileError, _TaskError):
+    pass
+
+
+class _UsageError(UsageError, _TaskError):
+    pass
+
+
+_ERRORS = {"RunFileError": _RunFileError, "UsageError": _UsageError, "MissingExtraError": _UsageError}
+
+
+def _move(stage: Path, files: list[str], dest: Path) -> list[Path]:
+    """Move a task's files (relative to its ``stage``) into ``dest``, each by a rename."""
+    moved = []
+    for rel in files:
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(stage / rel, target)
+        moved.append(target)
+    return moved
+
+
+def _analyze(
+    paths, out: Path, stage: Path, parts, opts, estimator, figures, spec, use_cache
+) -> AnalysisResult:
+    several = len(paths) > 1
+    draw = {"formats": opts["formats"], "parts": parts, "several": several}
+    # per-run figures drawn with the numbers when it is already known that they are wanted
+    now = figures == "all" or (figures == "auto" and not several)
+    options = {"strains": opts["strains"], "bins": opts["bins"], "region": opts["region"],
+               "estimator": estimator, "frames": "fabric" in parts, "parts": parts}  # fmt: skip
+    tasks = [(str(i), (str(p), options, str(stage / str(i)), draw if now else None, use_cache))
+             for i, p in enumerate(paths)]  # fmt: skip
+    results = _execute(run_task, tasks, spec)
+    analyses = [r["analysis"] for r in results]
+    for ra, p, lab in zip(
+        analyses, paths, _unique_labels([r["analysis"].label for r in results]), strict=True
+    ):
+        ra.path, ra.label = p, lab
+    dests = [out / ra.label if several else out for ra in analyses]
+    where = paths[0] if len(paths) == 1 else ", ".join(map(str, paths))
+    with reading(where):
+        ensembles, ens_notes = realisation_ensembles(analyses)
+    if figures == "auto":
+        figures = "ensemble" if ensembles else "all"
+    if figures == "all" and not now:
+        later = [(str(i), (ra, str(stage / f"{i}-figures"), draw)) for i, ra in enumerate(analyses)]
+        for (key, _), r in zip(later, _execute(figures_task, later, spec), strict=True):
+            results[int(key)]["figures"] = (f"{key}-figures", r["files"])
+    files: list[Path] = []
+    for i, (ra, r, d) in enumerate(zip(analyses, results, dests, strict=True)):
+        ra.files = _move(stage / str(i), r["files"], d)
+        if "figures" in r:
+            ra.files += _move(stage / r["figures"][0], r["figures"][1], d)
+        ra.summary["output"] = str(d)
+        files.extend(ra.files)
+    with reading(where):
+        files += _write_groups(analyses, ensembles, ens_notes, out, parts, opts["formats"], figures, several)
+    res = AnalysisResult(analyses, out, files, tuple(parts), ensembles, ens_notes, figures=figures)
+    for p, r in zip(paths, results, strict=True):
+        (res.computed if r["computed"] else res.cached).append(p)
+        if r["note"]:
+            res.cache_notes.append(r["note"])
+    return res
+
+
+def _write_groups(analyses, ensembles, ens_notes, out: Path, parts, formats, figures, several) -> list[Path]:
+    """What belongs to all runs together: the overlays, the ensembles (tables, bands), initial_state.md
+    and summary.json."""
+    files: list[Path] = []
+    if figures == "all" and several:
+        files.extend(write_overlays(analyses, out, formats, parts))
+    for label, ens in ensembles:
+        d = out if len(ensembles) == 1 else out / f"ensemble_{label}"
+        files.extend(write_ensemble(ens, d))
+        if figures in ("all", "ensemble"):
+            files.extend(
+                write_ensemble_figures(ens, d / "ensemble" if len(ensembles) == 1 else d, formats, parts)
+            )
+    files.extend(_write_initial_states(analyses, ensembles, out))
+    files.extend(_write_summaries(analyses, ensembles, ens_notes, out))
+    return files
 
 
 def _write_initial_states(analyses, ensembles, out: Path) -> list[Path]:
@@ -321,29 +367,6 @@ def _write_summaries(analyses, ensembles, ens_notes, out: Path) -> list[Path]:
     return files + [_write_json(ra.summary, out / ra.label / "summary.json") for ra in analyses]
 
 
-def _write_all(analyses, paths, out, parts, opts) -> AnalysisResult:
-    for ra, lab in zip(analyses, _unique_labels([a.label for a in analyses]), strict=True):
-        ra.label = lab
-    out = Path(out) if out is not None else paths[0].with_name(paths[0].stem + "_analysis")
-    out.mkdir(parents=True, exist_ok=True)
-    files: list[Path] = []
-    several = len(analyses) > 1
-    for ra in analyses:
-        _write_run_files(ra, out / ra.label if several else out, parts, opts)
-        files.extend(ra.files)
-    files.extend(write_figures(analyses, out, opts["formats"], parts))
-    ensembles, ens_notes = realisation_ensembles(analyses)
-    for label, ens in ensembles:
-        d = out if len(ensembles) == 1 else out / f"ensemble_{label}"
-        files.extend(write_ensemble(ens, d))
-        files.extend(
-            write_ensemble_figures(ens, d / "ensemble" if len(ensembles) == 1 else d, opts["formats"], parts)
-        )
-    files.extend(_write_initial_states(analyses, ensembles, out))
-    files.extend(_write_summaries(analyses, ensembles, ens_notes, out))
-    return AnalysisResult(analyses, out, files, tuple(parts), ensembles, ens_notes)
-
-
 def write_figures(
     analyses: list[RunAnalysis], out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
 ) -> list[Path]:
@@ -353,6 +376,14 @@ def write_figures(
     from simshear.analysis import run_figures
 
     return run_figures.write_figures(analyses, out, formats, parts)
+
+
+def write_overlays(analyses: list[RunAnalysis], out: Path, formats: Sequence[str], parts=PARTS) -> list[Path]:
+    """Fig 4 of several runs and their overlaid Figs 10, 12, 13
+    (:func:`simshear.analysis.run_figures.write_overlays`)."""
+    from simshear.analysis import run_figures
+
+    return run_figures.write_overlays(analyses, out, formats, parts)
 
 
 def write_ensemble_figures(
@@ -377,11 +408,10 @@ def _ensemble_members(analyses, notes: list[str]) -> tuple[list[RunAnalysis], li
         if not ra.status.get("complete"):
             notes.append(f"{ra.label}: not complete ({ra.status.get('state')}), left out of the ensemble")
             continue
-        try:
-            configs.append(ra.run.config.model_dump(mode="json"))
-        except Exception as exc:  # noqa: BLE001 - an older config schema cannot be compared
-            notes.append(f"{ra.label}: config not comparable ({exc}), left out of the ensemble")
+        if ra.config is None:
+            notes.append(f"{ra.label}: config not comparable ({ra.config_error}), left out of the ensemble")
             continue
+        configs.append(ra.config)
         members.append(ra)
     return members, configs
 

@@ -1,19 +1,28 @@
 """The rose diagrams of a run (Figs 7-9): for each requested strain the nearest frame, both fits of its
 contacts (Eqs 3-8, :mod:`simshear.analysis.fabric`) and the summary's entry for it (``at_strains``),
-with a warning where the fit is unreliable (:data:`MIN_FIT_CONTACTS`).
+with a warning where the fit is unreliable (:data:`MIN_FIT_CONTACTS`); and roses.json, the numbers
+the diagrams are drawn from (:func:`write_roses_json`, read back by :func:`read_roses_json`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from simshear.analysis.fabric import Anisotropy, FabricResult
 from simshear.analysis.options import ESTIMATORS
 from simshear.analysis.runs import safe_frame_fabric, select_frames
 from simshear.analysis.series import SeriesTable
 
-__all__ = ["MIN_FIT_CONTACTS", "rose_diagrams"]
+__all__ = ["MIN_FIT_CONTACTS", "ROSES_SCHEMA", "read_roses_json", "rose_diagrams", "write_roses_json"]
+
+#: the layout of roses.json
+ROSES_SCHEMA = "simshear-roses/1"
 
 #: a Fourier fit of the contact normals from M contacts has a standard error of about sqrt(2 / M) in
 #: a (each normal contributes cos 2 theta, variance 1/2, and a = 2 <cos 2(theta - theta_a)>): below
@@ -68,3 +77,70 @@ def rose_diagrams(run, table: SeriesTable, frames, strains, bins: float, region:
             rose_fabrics.append((req, k, got, fab))
             used.add(k)
     return roses, rose_fabrics
+
+
+# ---------------------------------------------------------------------------------------------
+# roses.json
+
+
+def _json_list(v) -> list:
+    return [float(x) if math.isfinite(x) else None for x in np.asarray(v, float)]
+
+
+def _fit_json(an: Anisotropy) -> dict[str, Any]:
+    return {f.name: (getattr(an, f.name) if f.name == "estimator" else _num(getattr(an, f.name)))
+            for f in dataclasses.fields(an)}  # fmt: skip
+
+
+def _num(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def write_roses_json(rose_fabrics, path: Path) -> Path:
+    """roses.json: per rose-diagram frame (``rose_fabrics`` as :func:`rose_diagrams` returns them) the
+    requested and the frame's shear strain (-), the frame index, the bin centres [rad] on [0, 2 pi), the
+    distribution E [1/rad] (Eq 3), the mean normal and tangential force per bin [N/m] (null in empty
+    bins), the contacts per bin, and both fits (angles [rad]); everything Figs 7-9 show."""
+    frames = []
+    for req, k, got, fab in rose_fabrics:
+        frames.append({
+            "requested_strain": float(req), "frame": int(k), "shear_strain": float(got),
+            "n_contacts": int(fab.n_contacts), "bin_deg": float(fab.bin_deg),
+            "f0_contacts": _num(fab.f0_contacts), "f0_directional": _num(fab.f0_directional),
+            "centres": _json_list(fab.centres), "E": _json_list(fab.E), "fn_mean": _json_list(fab.fn_mean),
+            "ft_mean": _json_list(fab.ft_mean), "counts": [int(c) for c in np.asarray(fab.counts)],
+            "binned": _fit_json(fab.binned), "tensor": _fit_json(fab.tensor),
+        })  # fmt: skip
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"schema": ROSES_SCHEMA, "frames": frames}, indent=1))
+    return path
+
+
+def _array(v) -> np.ndarray:
+    return np.array([math.nan if x is None else x for x in v], float)
+
+
+def _fit(d: dict[str, Any]) -> Anisotropy:
+    return Anisotropy(
+        **{k: (v if k == "estimator" else (math.nan if v is None else float(v))) for k, v in d.items()}
+    )
+
+
+def read_roses_json(path: Path) -> list[tuple[float, int, float, FabricResult]]:
+    """The rose-diagram fabrics written by :func:`write_roses_json` (no per-contact extras)."""
+    doc = json.loads(Path(path).read_text())
+    if doc.get("schema") != ROSES_SCHEMA:
+        raise ValueError(f"{path}: not a roses.json of layout {ROSES_SCHEMA}")
+    out = []
+    for f in doc["frames"]:
+        fab = FabricResult(
+            centres=_array(f["centres"]), E=_array(f["E"]), fn_mean=_array(f["fn_mean"]),
+            ft_mean=_array(f["ft_mean"]), counts=np.array(f["counts"]), n_contacts=int(f["n_contacts"]),
+            f0_contacts=math.nan if f["f0_contacts"] is None else f["f0_contacts"],
+            f0_directional=math.nan if f["f0_directional"] is None else f["f0_directional"],
+            binned=_fit(f["binned"]), tensor=_fit(f["tensor"]), bin_deg=float(f["bin_deg"]),
+        )  # fmt: skip
+        out.append((float(f["requested_strain"]), int(f["frame"]), float(f["shear_strain"]), fab))
+    return out

@@ -28,7 +28,9 @@ from simshear.analysis.ensemble import Ensemble
 from simshear.analysis.options import PARTS
 from simshear.analysis.spec import analysis_spec
 
-__all__ = ["FIGURE_DPI", "write_ensemble_figures", "write_figures"]
+__all__ = [
+    "FIGURE_DPI", "write_ensemble_figures", "write_figures", "write_overlays", "write_run_figures",
+]  # fmt: skip
 
 FIGURE_DPI = 100
 _G_LABEL = r"shear strain $\gamma$ (-)"
@@ -256,19 +258,65 @@ _OVERLAID = {
 }
 
 
-def _run_figures(ra, d: Path, formats: Sequence[str], parts: Sequence[str], several: bool) -> list[Path]:
-    """One run's own figures (and specimen pictures) in ``d``; with ``several``, not the overlaid ones."""
-    from simshear.render import specimen_pictures
-
+def write_run_figures(
+    ra,
+    d: Path,
+    formats: Sequence[str],
+    parts: Sequence[str] = PARTS,
+    several: bool = False,
+    pictures: bool = True,
+) -> list[Path]:
+    """One run's own figures of ``parts`` (and with ``pictures`` its specimen pictures) in ``d``: every
+    figure of its scene, or with ``several`` (the run is one of several analysed together) all but
+    Fig 4 and the overlaid Figs 10, 12, 13, which :func:`write_overlays` draws for all runs. Returns
+    the paths."""
+    if ra.table is None:
+        return []
     paths: list[Path] = []
     for stem in analysis_spec(ra.scene).figures_of(parts):
-        if stem in _ALL_RUNS or (several and stem in _OVERLAID):
+        if several and (stem in _ALL_RUNS or stem in _OVERLAID):
             continue
-        if stem == "specimen_gamma":
-            if ra.rose_fabrics:
-                paths.extend(specimen_pictures(ra.run, [rf[1] for rf in ra.rose_fabrics], d, formats))
-            continue
-        paths.extend(_save(_PER_RUN[stem](ra), d / stem, formats))
+        if stem == "fig04_stress_strain":
+            paths.extend(_save(fig04_stress_strain([ra], False), d / stem, formats))
+        elif stem == "specimen_gamma":
+            paths.extend(_specimen_pictures(ra, d, formats) if pictures else [])
+        else:
+            paths.extend(_save(_PER_RUN[stem](ra), d / stem, formats))
+    return paths
+
+
+def _specimen_pictures(ra, d: Path, formats: Sequence[str]) -> list[Path]:
+    """The specimen at the rose-diagram frames (:func:`simshear.render.specimen_pictures`; the run file
+    is read again when ``ra`` holds only numbers)."""
+    from simshear.io.hdf5 import read_run
+    from simshear.render import specimen_pictures
+
+    if not ra.rose_fabrics:
+        return []
+    run = ra.run if ra.run is not None else read_run(ra.path)
+    return specimen_pictures(run, [rf[1] for rf in ra.rose_fabrics], d, formats)
+
+
+def _common_figures(shear: list, parts: Sequence[str]) -> list[str]:
+    return [s for s in analysis_spec(shear[0].scene).figures_of(parts)
+            if all(s in analysis_spec(ra.scene).figures_of(parts) for ra in shear)]  # fmt: skip
+
+
+def write_overlays(
+    analyses: list, out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS, fig04: bool = True
+) -> list[Path]:
+    """Fig 4 of all runs (with ``fig04``) and the overlaid Figs 10, 12, 13 of several runs in ``out``
+    (the figures the runs support in common); returns the paths."""
+    shear = [ra for ra in analyses if ra.table is not None]
+    if not shear:
+        return []
+    out = Path(out)
+    common = _common_figures(shear, parts)
+    paths: list[Path] = []
+    if fig04 and "fig04_stress_strain" in common:
+        paths.extend(_save(fig04_stress_strain(shear, True), out / "fig04_stress_strain", formats))
+    for stem in (s for s in common if s in _OVERLAID):
+        paths.extend(_save(_OVERLAID[stem](shear), out / stem, formats))
     return paths
 
 
@@ -276,23 +324,20 @@ def write_figures(
     analyses: list, out: Path, formats: Sequence[str], parts: Sequence[str] = PARTS
 ) -> list[Path]:
     """Write the figures of ``parts`` for the runs that support them (the layout in the module
-    docstring); returns the paths."""
+    docstring): one run's in ``out``, or several runs' own figures in ``out/<label>`` and their overlays
+    in ``out``; returns the paths."""
     out = Path(out)
     shear = [ra for ra in analyses if ra.table is not None]
     if not shear:
         return []
-    several = len(analyses) > 1
-    common = [s for s in analysis_spec(shear[0].scene).figures_of(parts)
-              if all(s in analysis_spec(ra.scene).figures_of(parts) for ra in shear)]  # fmt: skip
+    if len(analyses) == 1:
+        return write_run_figures(shear[0], out, formats, parts)
     paths: list[Path] = []
-    if "fig04_stress_strain" in common:
-        paths.extend(_save(fig04_stress_strain(shear, several), out / "fig04_stress_strain", formats))
+    if "fig04_stress_strain" in _common_figures(shear, parts):
+        paths.extend(_save(fig04_stress_strain(shear, True), out / "fig04_stress_strain", formats))
     for ra in shear:
-        paths.extend(_run_figures(ra, out / ra.label if several else out, formats, parts, several))
-    if several:
-        for stem in (s for s in common if s in _OVERLAID):
-            paths.extend(_save(_OVERLAID[stem](shear), out / stem, formats))
-    return paths
+        paths.extend(write_run_figures(ra, out / ra.label, formats, parts, several=True))
+    return paths + write_overlays(shear, out, formats, parts, fig04=False)
 
 
 # ---------------------------------------------------------------------------------------------

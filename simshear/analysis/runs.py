@@ -8,6 +8,8 @@ Scene facts (the walls that bound the specimen, whether there is a measurement c
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -20,6 +22,7 @@ from simshear.errors import RunFileError, SimshearError
 from simshear.io.hdf5 import Run
 
 __all__ = [
+    "config_once",
     "fabric_frames",
     "frame_centre",
     "frame_fabric",
@@ -31,6 +34,20 @@ __all__ = [
     "safe_frame_fabric",
     "select_frames",
 ]
+
+
+class _ConfigOnce(Run):
+    """A Run whose config is parsed once (``Run.config`` parses the YAML at every use, and the analysis
+    of one run asks for it about ten times: half the cost of its numbers)."""
+
+    @functools.cached_property
+    def config(self):  # noqa: D102 - as Run.config
+        return Run.config.fget(self)
+
+
+def config_once(run: Run) -> Run:
+    """``run`` with its config parsed once, at its first use (the same values as ``run.config``)."""
+    return _ConfigOnce(**{f.name: getattr(run, f.name) for f in dataclasses.fields(run)})
 
 
 def run_label(run: Run) -> str:
@@ -120,19 +137,33 @@ def frame_centre(walls: np.ndarray, width: float, scene: str = "simple_shear") -
     return np.array([x0 + 0.5 * width + 0.5 * h * t, p0[w.bottom, 1] + 0.5 * h])
 
 
+#: the contact fields the fabric of a frame is computed from
+_FABRIC_FIELDS = ("j", "point", "normal", "fn", "ft")
+
+
+def _contacts_fabric(run: Run, c: dict, walls: np.ndarray, bins: float, region: str) -> FabricResult:
+    mask = None
+    if region == "circle" and analysis_spec(run.scene).measurement_circle:
+        cfg = run.config
+        centre = frame_centre(walls, cfg.specimen.width, run.scene)
+        R = cfg.measurement.circle_radius
+        mask = np.sum((c["point"] - centre) ** 2, axis=1) <= R * R
+    return analyse_fabric(c["normal"], c["fn"], c["ft"], c["j"], mask=mask, bin_deg=bins)
+
+
 def frame_fabric(run: Run, k: int, bins: float = 10.0, region: str = "circle") -> FabricResult:
     """Distributions and both fits (:func:`analyse_fabric`) of frame ``k``'s particle-particle contacts,
     in the measurement circle (contact point inside, as the stored series) or in the whole specimen (a
     scene without a circle, a periodic cell, measures in the whole specimen for either region)."""
     fr = run.frame(k)
-    c = fr.contacts
-    mask = None
-    if region == "circle" and analysis_spec(run.scene).measurement_circle:
-        cfg = run.config
-        centre = frame_centre(fr.walls, cfg.specimen.width, run.scene)
-        R = cfg.measurement.circle_radius
-        mask = np.sum((c["point"] - centre) ** 2, axis=1) <= R * R
-    return analyse_fabric(c["normal"], c["fn"], c["ft"], c["j"], mask=mask, bin_deg=bins)
+    return _contacts_fabric(run, fr.contacts, fr.walls, bins, region)
+
+
+def _safe(run: Run, c: dict, walls: np.ndarray, bins: float, region: str) -> FabricResult | None:
+    try:
+        return _contacts_fabric(run, c, walls, bins, region)
+    except ValueError:  # no contact selected, or a >= 1
+        return None
 
 
 def safe_frame_fabric(run: Run, k: int, bins: float = 10.0, region: str = "circle") -> FabricResult | None:
@@ -146,11 +177,12 @@ def safe_frame_fabric(run: Run, k: int, bins: float = 10.0, region: str = "circl
 def fabric_frames(
     run: Run, bins: float = 10.0, region: str = "circle"
 ) -> list[tuple[int, float, FabricResult | None]]:
-    """(frame index, shear strain, :class:`FabricResult` or None if it has too few contacts) per frame."""
+    """(frame index, shear strain, :class:`FabricResult` or None if it has too few contacts) per frame
+    (:func:`safe_frame_fabric` of each, reading the file once)."""
     strains = run.frame_strains()
     return [
-        (k, float(strains[k]) if k < len(strains) else math.nan, safe_frame_fabric(run, k, bins, region))
-        for k in range(run.n_frames)
+        (k, float(strains[k]) if k < len(strains) else math.nan, _safe(run, c, walls, bins, region))
+        for k, c, walls in run.frame_contacts(_FABRIC_FIELDS)
     ]
 
 

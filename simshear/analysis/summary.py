@@ -261,6 +261,7 @@ class RunSummary:
 
     run: str
     file: str
+    scene: str
     status: dict[str, Any]
     records: int
     initial_state: dict[str, Any]
@@ -282,6 +283,7 @@ class RunSummary:
         out: dict[str, Any] = {
             "run": self.run,
             "file": self.file,
+            "scene": self.scene,
             "status": {k: self.status[k] for k in _STATUS_KEYS},
             "records": self.records,
             "initial_state": self.initial_state,
@@ -321,6 +323,7 @@ def run_summary(
     s = RunSummary(
         run=run_label(run),
         file=str(run.path),
+        scene=run.scene,
         status=status,
         records=T,
         initial_state=initial_state(c),

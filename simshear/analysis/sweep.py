@@ -11,7 +11,8 @@ files it names. Writes into `OUT` (default `DIR/analysis`):
 - `sweep_<key>.<fmt>`: for each swept key but `seed`, one panel per quantity of `QUANTITIES` against
   the key's values, mean +- standard error, one line per combination of the other keys;
 - `runs/`: the complete runs analysed together by `simshear.analysis.report.analyze_runs` (per-run
-  series and summaries, and the overlaid Figs 4, 10, 12, 13).
+  series and summaries, the realisations' ensembles with their band figures; each run's own figures
+  and the overlaid Figs 4, 10, 12, 13 only with `figures="all"`).
 
 The mean and standard error treat the realisations (other seeds, i.e. other specimens) as independent
 samples of the same setting; a DEM shear test is chaotic, so single runs scatter by about 0.015 in peak
@@ -122,6 +123,10 @@ class SweepAnalysis:
             pk, se = (d[q], d[f"se_{q}"]) if q else (math.nan, math.nan)
             err = f" +- {se:.4f}" if math.isfinite(se) else ""
             out.append(f"  {where}: n = {d['n']}, {labels.get(q, 'peak q/p')} = {pk:.4f}{err}")
+        if self.runs is not None:  # the runs' notes, the cache and what was drawn; not each run's lines
+            out.extend(
+                line for line in self.runs.lines() if line.startswith(("note:", "numbers of", "figures:"))
+            )
         out.append(f"wrote {len(self.files)} files to {self.out}")
         return out
 
@@ -132,13 +137,19 @@ def analyze_sweep(
     formats: Sequence[str] = ("png",),
     overlay: bool = True,
     parts: tuple[str, ...] | None = None,
+    figures: str = "auto",
     **options: Any,
 ) -> SweepAnalysis:
     """Analyse the sweep in `directory` (its runs.csv and run files) and write into `out` (default
     `directory/analysis`; layout in the module docstring). `overlay`: also analyse the complete runs
     together with `simshear.analysis.report.analyze_runs` (with `parts` and `options`: strains, bins,
-    region) into `out/runs`. Raises RunFileError (exit 4) without a runs.csv."""
+    region, jobs, cache, executor) into `out/runs`. `figures` (`simshear.analysis.options.FIGURES`):
+    `auto` is `ensemble` here (the sweep's figures and the ensembles' bands, no per-run figure);
+    `none` draws no figure. Raises RunFileError (exit 4) without a runs.csv."""
+    from simshear.analysis.options import check_figures
     from simshear.sweep import read_runs_csv
+
+    figures = "ensemble" if check_figures(figures) == "auto" else figures
 
     directory = Path(directory)
     rows = read_runs_csv(directory / "runs.csv")
@@ -154,14 +165,16 @@ def analyze_sweep(
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     stats = ensemble_stats(rows, setting_keys, quantities)
     files = [_write_stats(stats, setting_keys, quantities, out / "ensemble.csv")]
-    for key in setting_keys:
+    for key in setting_keys if figures != "none" else ():
         files.append(_plot_against(stats, key, setting_keys, quantities, out, formats))
     res = SweepAnalysis(directory, out, keys, stats, counts, files)
     complete = [directory / f"{r['hash']}.h5" for r in rows if r["status"] == "complete"]
     if overlay and complete:
         from simshear.analysis.report import PARTS, analyze_runs
 
-        res.runs = analyze_runs(complete, out / "runs", parts=parts or PARTS, formats=formats, **options)
+        res.runs = analyze_runs(
+            complete, out / "runs", parts=parts or PARTS, formats=formats, figures=figures, **options
+        )
         res.files.extend(res.runs.files)
     (out / "sweep.json").write_text(
         json.dumps({"keys": keys, "counts": counts, "ensembles": stats}, indent=1, default=_json_nan)

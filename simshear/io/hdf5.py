@@ -31,7 +31,7 @@ import fcntl
 import hashlib
 import os
 import shutil
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -524,6 +524,22 @@ class Run:
                 if "simshear/walls/endpoints" in f
                 else np.zeros((0, 2, 2)),
             )
+
+    def frame_contacts(
+        self, fields: Sequence[str] = CONTACT_FIELDS
+    ) -> Iterator[tuple[int, dict, np.ndarray]]:
+        """(k, contacts, walls) of every frame k, as in ``frame(k).contacts`` (the ``fields`` asked for) and
+        ``frame(k).walls``, with the file opened once (``frame`` opens it for each frame, which costs more
+        than reading a small frame)."""
+        with h5py.File(self.path, "r") as f:
+            con = f["simshear/contacts"]
+            offset = con["offset"][: self.n_frames + 1]
+            data = {n: con[n] for n in fields}
+            walls = f["simshear/walls/endpoints"] if "simshear/walls/endpoints" in f else None
+            for k in range(self.n_frames):
+                lo, hi = int(offset[k]), int(offset[k + 1])
+                w = walls[k] if walls is not None else np.zeros((0, 2, 2))
+                yield k, {n: d[lo:hi] for n, d in data.items()}, w
 
     def frame_strains(self) -> np.ndarray:
         with h5py.File(self.path, "r") as f:
