@@ -16,6 +16,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from simshear.analysis.fabric import fourier_E, fourier_fn, fourier_ft  # noqa: E402
@@ -32,6 +33,7 @@ __all__ = [
     "fig_stress_fabric",
     "fig_stress_strain",
     "save",
+    "tight_bbox",
 ]
 
 _STYLE = {
@@ -58,14 +60,37 @@ def _runs(x, ys, labels):
     return [np.asarray(v, float) for v in xs], [np.asarray(v, float) for v in ys], labels
 
 
+#: vector formats written without a date, so that the same figure gives the same file
+_NO_DATE = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}
+
+
+def tight_bbox(fig: Figure, dpi: float):
+    """The box [in] that ``fig.savefig(..., dpi=dpi, bbox_inches="tight")`` crops a PNG to, found the way
+    savefig finds it (the figure's tight box on an Agg renderer at ``dpi``, padded by
+    ``savefig.pad_inches``) but without the full draw savefig makes first: a figure's layout is known
+    without drawing it, and that draw costs about a third of saving it. The pictures are the same to
+    the pixel (tests/test_analysis_speed.py compares every figure of the analysis both ways)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    FigureCanvasAgg(fig)
+    old = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        return fig.get_tightbbox(fig.canvas.get_renderer()).padded(plt.rcParams["savefig.pad_inches"])
+    finally:
+        fig.set_dpi(old)
+
+
 def save(fig: Figure, stem, formats: Sequence[str] = ("png", "pdf"), dpi: int = 200) -> list[Path]:
-    """Write ``fig`` to ``stem.<fmt>`` for each format; returns the paths."""
+    """Write ``fig`` to ``stem.<fmt>`` for each format, cropped to its tight box (a PNG through
+    :func:`tight_bbox`, one draw); PDF and SVG without a date. Returns the paths."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for fmt in formats:
         p = stem.with_suffix("." + fmt)
-        fig.savefig(p, dpi=dpi, bbox_inches="tight")
+        box = tight_bbox(fig, dpi) if fmt == "png" else "tight"
+        fig.savefig(p, dpi=dpi, bbox_inches=box, metadata=_NO_DATE.get(fmt))
         paths.append(p)
     return paths
 
@@ -137,8 +162,8 @@ def fig_roses(centres, values, fits, titles=None, kind: str = "E", f0=None) -> F
             v = np.asarray(values[k], float)
             if kind == "E":
                 fit = fourier_E(fine, *fits[k])
-                ax.bar(centres, v, width=width, color="0.8", edgecolor="0.3", lw=0.5, label="DEM")
-                ax.plot(fine, fit, "k--", label="Eq 3")
+                bars = _rose_bars(ax, centres, v, width, "DEM")
+                handles = [ax.plot(fine, fit, "k--", label="Eq 3")[0], bars]
                 unit = r"$E(\theta)$ (1/rad)"
             else:
                 norm = fits[k][0] if f0 is None else f0[k]
@@ -147,22 +172,14 @@ def fig_roses(centres, values, fits, titles=None, kind: str = "E", f0=None) -> F
                 vv = v / norm
                 pos = np.where(vv >= 0, vv, 0.0)
                 neg = np.where(vv < 0, -vv, 0.0)
-                ax.bar(
-                    centres,
-                    np.nan_to_num(pos),
-                    width=width,
-                    color="0.8",
-                    edgecolor="0.3",
-                    lw=0.5,
-                    label="DEM",
-                )
+                bars = _rose_bars(ax, centres, np.nan_to_num(pos), width, "DEM")
                 if kind == "ft":
-                    ax.bar(centres, np.nan_to_num(neg), width=width, fill=False, edgecolor="0.3", lw=0.5)
-                    ax.plot(fine, np.where(fit >= 0, fit, np.nan), "k-", label="Eq 5")
+                    _rose_bars(ax, centres, np.nan_to_num(neg), width, None, fill=False)
+                    handles = [ax.plot(fine, np.where(fit >= 0, fit, np.nan), "k-", label="Eq 5")[0], bars]
                     ax.plot(fine, np.where(fit < 0, -fit, np.nan), "k--")
                     unit = r"$|\bar f_t|/f_0$"
                 else:
-                    ax.plot(fine, fit, "k--", label="Eq 4")
+                    handles = [ax.plot(fine, fit, "k--", label="Eq 4")[0], bars]
                     unit = r"$\bar f_n/f_0$"
             ax.set_ylim(bottom=0.0)
             ax.set_xticks(np.radians(np.arange(0, 360, 45)))
@@ -170,8 +187,36 @@ def fig_roses(centres, values, fits, titles=None, kind: str = "E", f0=None) -> F
             ax.set_title(titles[k] or "", fontsize=9)
             if k == 0:
                 ax.set_xlabel(unit, fontsize=8)
-                ax.legend(frameon=False, fontsize=6, loc="lower left", bbox_to_anchor=(-0.25, -0.3))
+                ax.legend(
+                    handles=handles, frameon=False, fontsize=6, loc="lower left", bbox_to_anchor=(-0.25, -0.3)
+                )
         return fig
+
+
+def _rose_bars(ax, centres, heights, width: float, label, fill: bool = True) -> PolyCollection:
+    """The bars of a rose diagram as one collection: what ``ax.bar(centres, heights, width, color="0.8",
+    edgecolor="0.3", lw=0.5)`` draws on a polar axes, to the pixel (the same corners, the same 100-step
+    interpolation of each side, the same line joins), without one Rectangle artist per bin, each
+    placed, transformed and drawn on its own: that cost a third of a rose diagram."""
+    centres = np.asarray(centres, float)
+    heights = np.asarray(heights, float)
+    left = centres - width / 2
+    verts = np.empty((centres.size, 4, 2))
+    verts[:, 0] = np.column_stack([left, np.zeros_like(left)])
+    verts[:, 1] = np.column_stack([left + width, np.zeros_like(left)])
+    verts[:, 2] = np.column_stack([left + width, heights])
+    verts[:, 3] = np.column_stack([left, heights])
+    bars = PolyCollection(
+        verts, closed=True, facecolors="0.8" if fill else "none", edgecolors="0.3", linewidths=0.5,
+        joinstyle="miter", capstyle="butt", label=label,
+    )  # fmt: skip
+    for path in bars.get_paths():
+        path._interpolation_steps = 100  # as Axes.bar sets on its rectangles: sides follow the circle
+    ax.add_collection(bars, autolim=False)
+    ax.sticky_edges.y.append(0.0)  # as each bar's bottom
+    ax.update_datalim(np.column_stack([np.r_[left, left + width], np.r_[np.zeros_like(heights), heights]]))
+    ax.autoscale_view()
+    return bars
 
 
 def fig_anisotropy(gamma, a, a_n, a_t) -> Figure:
