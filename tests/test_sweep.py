@@ -430,9 +430,13 @@ def test_analyze_sweep_directory(reference, tmp_path):
         assert float(e[f"se_{PEAK}"]) == pytest.approx(np.std(x, ddof=1) / np.sqrt(2), rel=1e-12)
     for key in ("shear_friction", "shear_normal_stress"):
         assert (out / f"sweep_{key}.png").stat().st_size > 10_000
-    # the runs overlaid by the multi-run analysis, one folder per run
-    assert (out / "runs" / "fig04_stress_strain.png").exists()
-    assert len([p for p in (out / "runs").iterdir() if p.is_dir() and p.name.startswith("tiny_")]) == N_RUNS
+    # the runs analysed together, one folder per run with its series and summary; by default (--figures
+    # auto) neither per-run figures nor overlays, but each setting's ensemble with its band figures
+    runs_dirs = [p for p in (out / "runs").iterdir() if p.is_dir() and p.name.startswith("tiny_")]
+    assert len(runs_dirs) == N_RUNS
+    assert all((d / "series.csv").exists() and (d / "summary.json").exists() for d in runs_dirs)
+    assert not list((out / "runs").glob("tiny_*/*.png")) and not (out / "runs" / "fig04_stress_strain.png").exists()
+    assert len(list((out / "runs").glob("ensemble_*/fig04_stress_strain.png"))) == 4
 
 
 def test_analyze_of_a_directory_without_runs_csv_exits_4(tmp_path):

@@ -60,8 +60,10 @@ def _runs(x, ys, labels):
     return [np.asarray(v, float) for v in xs], [np.asarray(v, float) for v in ys], labels
 
 
-#: vector formats written without a date, so that the same figure gives the same file
-_NO_DATE = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}
+#: vector formats written without a date (and SVG's element ids from a fixed salt, not a random one), so
+#: that the same figure gives the same file
+NO_DATE = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}
+SVG_SALT = {"svg.hashsalt": "simshear"}
 
 
 def tight_bbox(fig: Figure, dpi: float):
@@ -83,14 +85,15 @@ def tight_bbox(fig: Figure, dpi: float):
 
 def save(fig: Figure, stem, formats: Sequence[str] = ("png", "pdf"), dpi: int = 200) -> list[Path]:
     """Write ``fig`` to ``stem.<fmt>`` for each format, cropped to its tight box (a PNG through
-    :func:`tight_bbox`, one draw); PDF and SVG without a date. Returns the paths."""
+    :func:`tight_bbox`, one draw); PDF and SVG reproducible (no date, fixed SVG ids). Returns the paths."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = []
     for fmt in formats:
         p = stem.with_suffix("." + fmt)
         box = tight_bbox(fig, dpi) if fmt == "png" else "tight"
-        fig.savefig(p, dpi=dpi, bbox_inches=box, metadata=_NO_DATE.get(fmt))
+        with plt.rc_context(SVG_SALT):
+            fig.savefig(p, dpi=dpi, bbox_inches=box, metadata=NO_DATE.get(fmt))
         paths.append(p)
     return paths
 

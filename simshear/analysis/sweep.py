@@ -241,7 +241,10 @@ def _plot_against(stats, key: str, keys: list[str], quantities: list[str], out: 
     fig.tight_layout()
     stem = "sweep_" + key.replace(".", "_")
     path = out / f"{stem}.{formats[0]}"
+    from simshear.analysis.figures import NO_DATE, SVG_SALT
+
     for fmt in formats:
-        fig.savefig(out / f"{stem}.{fmt}", dpi=100)
+        with plt.rc_context(SVG_SALT):
+            fig.savefig(out / f"{stem}.{fmt}", dpi=100, metadata=NO_DATE.get(fmt))
     plt.close(fig)
     return path
