@@ -179,14 +179,16 @@ def _shear_analysis(run, strains, bins, region, estimator, with_frames: bool) ->
 def run_numbers(path, options: dict[str, Any], use_cache: bool = True) -> tuple[RunAnalysis, bool, str]:
     """The analysis of one run file with ``options`` (strains, bins, region, estimator, frames): from
     its cache entry when there is a good one, else computed (and the entry written, with
-    ``use_cache``). Returns (analysis, computed, note); the note says why an entry was not used or
-    could not be written ("" when all went as expected)."""
+    ``use_cache``, unless the run is still running or its file changed while it was analysed).
+    Returns (analysis, computed, note); the note says why an entry was not used or could not be
+    written ("" when all went as expected)."""
     path = Path(path)
     args = (options["strains"], options["bins"], options["region"], options["estimator"])
     note = ""
     key = entry = None
     if use_cache:
         try:
+            stat = path.stat()
             key = cache.cache_key(path, *args)
         except OSError:
             key = None  # an unreadable file: analyze_run names the problem
@@ -198,9 +200,10 @@ def run_numbers(path, options: dict[str, Any], use_cache: bool = True) -> tuple[
             if why and why != "stale":
                 note = f"{path}: the cache entry {entry.name} is {why}; analysed again"
     ra = analyze_run(path, *args, frames=options["frames"])
-    if key is not None and entry is not None:
+    if key is not None and entry is not None and ra.status.get("state") != "running":
         try:
-            if cache.file_digest(path) == key.run_sha256:  # not written to while it was analysed
+            now = path.stat()  # a file written to while it was analysed is not what the key says
+            if (now.st_size, now.st_mtime_ns) == (stat.st_size, stat.st_mtime_ns):
                 cache.store(entry, key, ra.numbers())
         except (OSError, cache.CacheError) as exc:
             note = f"{path}: the numbers were not cached ({exc})"

@@ -210,9 +210,11 @@ def analyze_runs(
         shutil.rmtree(stage, ignore_errors=True)
 
 
-def _execute(fn, tasks: list[tuple[str, tuple]], spec) -> list[dict[str, Any]]:
-    """``fn(*args)`` for each task, in this process (one job) or by the executor ``spec``; the results in
-    the order of the tasks. The first error (in that order) is raised as the error it was."""
+def _execute(fn, tasks: list[tuple[str, tuple]], spec, paths: Sequence[Path]) -> list[dict[str, Any]]:
+    """``fn(*args)`` for each task (one per run of ``paths``), in this process (one job) or by the
+    executor ``spec``; the results in the order of the tasks. The first error (in that order) is raised
+    as the error it was; a worker process that died (out of memory, killed) as a RunFileError naming
+    its run."""
     from simshear.executors import Local, execute
 
     if isinstance(spec, Local) and (spec.jobs == 1 or len(tasks) <= 1):
@@ -220,11 +222,11 @@ def _execute(fn, tasks: list[tuple[str, tuple]], spec) -> list[dict[str, Any]]:
     else:
         outcomes = execute(fn, tasks, spec)
         results = []
-        for key, _ in tasks:
+        for (key, _), path in zip(tasks, paths, strict=True):
             o = outcomes.get(key)
             if o is None or o.status != "ok":
-                why = "not run" if o is None else f"{o.status}: {o.message}"
-                raise RunFileError(f"analysis task {key}: {why}")
+                why = "not analysed" if o is None else f"{o.status}: {o.message}"
+                raise RunFileError(f"{path}: the analysis in a worker process failed ({why})")
             results.append(o.value)
     for r in results:
         if "error" in r:
@@ -273,7 +275,7 @@ def _analyze(
                "estimator": estimator, "frames": "fabric" in parts, "parts": parts}  # fmt: skip
     tasks = [(str(i), (str(p), options, str(stage / str(i)), draw if now else None, use_cache))
              for i, p in enumerate(paths)]  # fmt: skip
-    results = _execute(run_task, tasks, spec)
+    results = _execute(run_task, tasks, spec, paths)
     analyses = [r["analysis"] for r in results]
     for ra, p, lab in zip(
         analyses, paths, _unique_labels([r["analysis"].label for r in results]), strict=True
@@ -287,7 +289,7 @@ def _analyze(
         figures = "ensemble" if ensembles else "all"
     if figures == "all" and not now:
         later = [(str(i), (ra, str(stage / f"{i}-figures"), draw)) for i, ra in enumerate(analyses)]
-        for (key, _), r in zip(later, _execute(figures_task, later, spec), strict=True):
+        for (key, _), r in zip(later, _execute(figures_task, later, spec, paths), strict=True):
             results[int(key)]["figures"] = (f"{key}-figures", r["files"])
     files: list[Path] = []
     for i, (ra, r, d) in enumerate(zip(analyses, results, dests, strict=True)):
