@@ -40,12 +40,19 @@ def pressure() -> float:
         return float("nan")
 
 
-def timed(cmd: list[str], env: dict[str, str] | None = None) -> dict[str, float]:
-    """Wall and CPU time [s] of one command (which must succeed), with its workers, and the load."""
+def timed(cmd: list[str], cwd: Path, env: dict[str, str] | None = None) -> dict[str, float]:
+    """Wall and CPU time [s] of one command (which must succeed), with its workers, and the load. Run in
+    ``cwd``, not in the repository: ``python -m`` puts the working directory first on sys.path, which
+    would shadow the code on PYTHONPATH."""
     rec = {"load_before": os.getloadavg()[0], "cpu_pressure_before": pressure()}
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-    _, status, usage = os.wait4(p.pid, 0)
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=cwd)
+    try:
+        _, status, usage = os.wait4(p.pid, 0)
+    except BaseException:
+        p.terminate()
+        p.wait()
+        raise
     rec["wall_s"] = time.perf_counter() - t0
     rec["cpu_s"] = usage.ru_utime + usage.ru_stime  # the process and the children it waited for
     p.returncode = os.waitstatus_to_exitcode(status)
@@ -112,16 +119,27 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="also print one JSON object per measurement")
     args = ap.parse_args()
     py = [sys.executable, "-m", "simshear"]
-    sweep = args.sweep
+    sweep = args.sweep.resolve()
     if not (sweep / "runs.csv").exists():
         subprocess.run([*py, "sweep", str(ROOT / "configs/oda_dense.yaml"), "--seeds", str(args.runs), "-o",
                         str(sweep), "-j", "2", "-q"], check=True)  # fmt: skip
-    runs = sorted(sweep.glob("*.h5"))
-    n = len(runs)
+    runs = sorted(sweep.resolve().glob("*.h5"))
     tmp = Path(tempfile.mkdtemp(prefix="bench_analysis_"))
+    try:
+        return _bench(args, py, sweep, runs, tmp)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _bench(args, py, sweep: Path, runs: list[Path], tmp: Path) -> int:
+    n = len(runs)
     old_env = dict(os.environ, PYTHONPATH=str(before_tree(args.before, tmp / "src")))
+    where = subprocess.run([sys.executable, "-c", "import simshear; print(simshear.__file__)"], env=old_env,
+                           cwd=tmp, capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    if not where.startswith(str(tmp)):
+        raise SystemExit(f"the code before is not the one imported ({where})")
     cases = {  # name: (command after `simshear analyze`, runs analysed, env, cache before: cold / warm)
-        "sweep, -j 1, cold": ([str(sweep)], n, None, "cold"),
+        "sweep, -j 1, cold": ([str(sweep)], n, None, "cold"),  # the default figures: the ensemble's
         "sweep, -j 2, cold": ([str(sweep), "-j", "2"], n, None, "cold"),
         "sweep, -j 1, warm": ([str(sweep)], n, None, "warm"),
         "sweep, all figures, -j 1, cold": ([str(sweep), "--figures", "all"], n, None, "cold"),
@@ -134,23 +152,20 @@ def main() -> int:
         keep = [c.strip() for c in args.cases.split(";")]
         cases = {k: v for k, v in cases.items() if k in keep}
     results = []
-    try:
-        for rnd in range(args.rounds):
-            for k, (case, (extra, count, env, state)) in enumerate(cases.items()):
-                if state == "cold":
-                    clear_cache(sweep)
-                elif state == "warm" and not list(sweep.glob("*.analysis-*.npz")):
-                    subprocess.run([*py, "analyze", str(sweep), "-o", str(tmp / "warmup"), "--figures", "none"],
-                                   check=True, stdout=subprocess.DEVNULL)  # fmt: skip
-                out = tmp / f"r{rnd}_{k}"
-                rec = timed([*py, "analyze", *extra, "-o", str(out)], env)
-                rec.update(case=case, round=rnd, runs=count)
-                results.append(rec)
-                if args.json:
-                    print(json.dumps(rec), flush=True)
-                shutil.rmtree(out, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    for rnd in range(args.rounds):
+        for k, (case, (extra, count, env, state)) in enumerate(cases.items()):
+            if state == "cold":
+                clear_cache(sweep)
+            elif state == "warm" and not list(sweep.glob("*.analysis-*.npz")):
+                subprocess.run([*py, "analyze", str(sweep), "-o", str(tmp / "warmup"), "--figures", "none"],
+                               check=True, stdout=subprocess.DEVNULL, cwd=tmp)  # fmt: skip
+            out = tmp / f"r{rnd}_{k}"
+            rec = timed([*py, "analyze", *extra, "-o", str(out)], tmp, env)
+            rec.update(case=case, round=rnd, runs=count)
+            results.append(rec)
+            if args.json:
+                print(json.dumps(rec), flush=True)
+            shutil.rmtree(out, ignore_errors=True)
     print(f"`simshear analyze` of {n} runs of {sweep} and of one of them; {args.rounds} rounds, cases in turn; "
           f"{os.cpu_count()} cores; before = {args.before}")  # fmt: skip
     print()
