@@ -435,7 +435,10 @@ def test_analyze_sweep_directory(reference, tmp_path):
     runs_dirs = [p for p in (out / "runs").iterdir() if p.is_dir() and p.name.startswith("tiny_")]
     assert len(runs_dirs) == N_RUNS
     assert all((d / "series.csv").exists() and (d / "summary.json").exists() for d in runs_dirs)
-    assert not list((out / "runs").glob("tiny_*/*.png")) and not (out / "runs" / "fig04_stress_strain.png").exists()
+    assert (
+        not list((out / "runs").glob("tiny_*/*.png"))
+        and not (out / "runs" / "fig04_stress_strain.png").exists()
+    )
     assert len(list((out / "runs").glob("ensemble_*/fig04_stress_strain.png"))) == 4
 
 

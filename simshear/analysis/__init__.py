@@ -26,7 +26,10 @@ The analysis of run files (``simshear analyze``), one role each:
 - ``summary``           the typed summary of a run (summary.json)
 - ``run_figures``       one function per figure of analysed runs and ensembles
 - ``printout``          the lines printed by ``simshear analyze``
+- ``per_run``           one run's part: its numbers (computed or cached) and files, a task for a worker
+- ``cache``             the per-run numbers cached beside the run file, keyed by its digest and the options
 - ``report``            orchestration: :func:`report.analyze_runs` reads, computes and writes
+- ``redraw``            one run's figures drawn again from its files (``simshear figures``)
 - ``sweep``             the analysis of a sweep directory
 
 Conventions used everywhere (see each module for the derivations):

@@ -1,7 +1,9 @@
 """The paper's whole analysis of one or several run files: tables, a summary and Figs 4, 5, 7-13.
 
 This is what ``simshear analyze | fabric | qp | dilatancy`` run; each command is one call of
-:func:`analyze_runs`. This module only orchestrates: read each run (``runs``), build its series table
+:func:`analyze_runs`. This module only orchestrates: each run's part (:mod:`simshear.analysis.per_run`,
+in this process or in worker processes through :mod:`simshear.executors`, its numbers from the cache
+beside the run file when they are there, :mod:`simshear.analysis.cache`): read the run (``runs``), build its series table
 (``series``: strains, stresses, fabric Eqs 3-8, Eqs 14, 16, the stress-dilatancy variants of Eqs 21, 22
 in ``stress_dilatancy``), choose the rose-diagram frames (``roses``), summarise it (``summary``, with ``peaks``,
 ``claims``, ``inertial``), group realisations (``ensemble``), write the files and the figures
@@ -10,9 +12,10 @@ figures) comes from :func:`simshear.analysis.spec.analysis_spec`; the options fr
 
 Output layout (``DIR``, default ``<run stem>_analysis`` beside the first run file):
 
-- one run: ``DIR/series.csv``, ``DIR/fabric_frames.csv``, ``DIR/summary.json``, ``DIR/initial_state.md``
-  (the gamma = 0 state as a markdown table) and the figures ``DIR/fig04_stress_strain.png`` ...
-  ``DIR/fig13_stress_dilatancy.png``, ``DIR/fig13b_dilatancy_error_vs_M.png``;
+- one run: ``DIR/series.csv``, ``DIR/fabric_frames.csv``, ``DIR/roses.json`` (the rose diagrams'
+  numbers), ``DIR/summary.json``, ``DIR/initial_state.md`` (the gamma = 0 state as a markdown table) and
+  the figures ``DIR/fig04_stress_strain.png`` ... ``DIR/fig13_stress_dilatancy.png``,
+  ``DIR/fig13b_dilatancy_error_vs_M.png``;
 - several runs: the same per-run files in ``DIR/<label>/`` (label = the config's ``name``, made unique
   with a suffix ``-2``, ``-3``... if two runs share it), the overlaid Figs 4, 10, 12, 13 in ``DIR/``, and
   ``DIR/summary.json`` holding ``{"runs": {label: summary}}``; ``DIR/initial_state.md`` with one column
@@ -23,6 +26,9 @@ Output layout (``DIR``, default ``<run stem>_analysis`` beside the first run fil
   ``DIR/summary.json``; runs of several settings give one ``DIR/ensemble_<label>/`` per group of two or
   more and ``"ensembles"``; unlike runs are never averaged (the printout says how they differ);
 - a scene without shear (particles): ``series.csv`` of its observables and a short summary.
+
+What is drawn (``figures``, :data:`FIGURES`): by default every figure for one run or for runs of several
+settings, and only the ensembles' figures when realisations are averaged; tables and summaries always.
 
 Where the numbers come from is in each module's docstring and in ``summary.json`` under ``"sources"``.
 """
