@@ -121,7 +121,7 @@ def test_a_cached_analysis_names_the_run_as_given(seeds, tmp_path, monkeypatch):
     assert json.loads((tmp_path / "b" / "summary.json").read_text())["file"] == "runs/s3.h5"
 
 
-@pytest.mark.parametrize("damage", ["truncated", "bytes", "numbers", "header"])
+@pytest.mark.parametrize("damage", ["truncated", "bytes", "numbers", "header", "incomplete"])
 def test_a_damaged_entry_is_never_trusted(seeds, tmp_path, monkeypatch, damage):
     (run,) = _copies(seeds, tmp_path / "runs", (4,))
     report.analyze_runs([run], tmp_path / "ref", figures=NONE)
@@ -131,6 +131,10 @@ def test_a_damaged_entry_is_never_trusted(seeds, tmp_path, monkeypatch, damage):
         entry.write_bytes(data[: len(data) // 2])
     elif damage == "bytes":
         entry.write_bytes(data[:1000] + bytes(b ^ 0xFF for b in data[1000:1100]) + data[1100:])
+    elif damage == "incomplete":  # a whole entry of the right key that does not hold a run's numbers
+        with np.load(entry) as z:
+            key = cache.CacheKey(**json.loads(bytes(z["header"]))["key"])
+        cache.store(entry, key, {"frames": []})
     else:  # a well-formed entry whose numbers (or key) were changed without its digest
         with np.load(entry) as z:
             members = {k: z[k] for k in z.files}

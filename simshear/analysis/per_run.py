@@ -195,8 +195,11 @@ def run_numbers(path, options: dict[str, Any], use_cache: bool = True) -> tuple[
         if key is not None:
             entry = cache.entry_path(path, key.options)
             numbers, why = cache.load(entry, key)
-            if numbers is not None and (numbers["frames"] is not None or not options["frames"]):
-                return RunAnalysis.from_numbers(path, numbers), False, ""
+            try:
+                if numbers is not None and (numbers["frames"] is not None or not options["frames"]):
+                    return RunAnalysis.from_numbers(path, numbers), False, ""
+            except (KeyError, TypeError) as exc:  # whole, but not the numbers of a RunAnalysis
+                why = f"damaged (no {exc})"
             if why and why != "stale":
                 note = f"{path}: the cache entry {entry.name} is {why}; analysed again"
     ra = analyze_run(path, *args, frames=options["frames"])
