@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/simple_shear.schema.json
 # The paper's dense numerical test (Oda & Konishi's photoelastic rods in the Cambridge simple shear
 # device; Table 1 and Section 2 of the paper). SI units throughout.
 scene: simple_shear
@@ -9,7 +10,7 @@ specimen:
   counts: [243, 146, 78]   # 467 disks, Oda's 25:15:8 by number
   void_ratio: 0.22         # void area / solid area after consolidation
   void_ratio_tolerance: 0.005
-  preparation: oedometric  # uniaxial loading with no lateral expansion, as Oda's rods (README: Specimen)
+  preparation: oedometric  # uniaxial loading with no lateral expansion, as Oda's rods (docs/explanation/specimen.md)
 walls:
   length: 0.24             # m, 50% longer than the specimen
 material:
