@@ -75,6 +75,7 @@ from simshear.analysis.series import (
     SERIES_FIRST,
     STORED_BIN_DEG,
     SeriesTable,
+    flat_columns,
     series_table,
     write_series_csv,
 )
@@ -105,6 +106,7 @@ __all__ = [
     "analyze_runs",
     "derivative_window",
     "fabric_frames",
+    "flat_columns",
     "frame_fabric",
     "group_label",
     "inertial_number",
