@@ -68,6 +68,7 @@ nav:
       - Resume after a failure: how-to/resume.md
       - Choose a timestep and a shear rate: how-to/timestep.md
       - Completion and checking in an editor: how-to/editor.md
+      - Analyse many runs fast: how-to/analysis-speed.md
   - Reference:
       - reference/index.md
       - Command line: reference/cli.md
