@@ -2,21 +2,30 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+CORE   := $(VENV)/.core
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 PYTEST_ARGS ?=
 
-.PHONY: install install-extras install-paraview install-chromium test test-all test-slow run lint bench docs docs-serve clean
+.PHONY: install install-core install-extras install-paraview install-chromium test test-all test-slow run lint bench docs docs-serve clean
 
-# The environment is rebuilt when pyproject.toml changes (the stamp is older than it).
-$(STAMP): pyproject.toml
+# The environment is rebuilt when pyproject.toml changes (the stamps are older than it). Two stages:
+# simshear and what it needs to run (make run, make bench: about 13 s of pip on a fresh clone), then the
+# developer's tools and the optional executors and tables (make test, lint, docs: 18 s more).
+$(CORE): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs]'
-	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 10 s), so that
+	$(BIN)/python -m pip install --quiet -e .
+	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 8 s), so that
 	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling
 	$(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')"
+	touch $(CORE)
+
+$(STAMP): $(CORE)
+	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs]'
 	touch $(STAMP)
+
+install-core: $(CORE)
 
 install: $(STAMP)
 
@@ -75,7 +84,7 @@ test-all: $(STAMP)
 
 # The paper's dense test end to end: run, then analyse (a rerun replaces out/oda_dense.h5, kept until
 # the new run has written its first data).
-run: $(STAMP)
+run: $(CORE)
 	mkdir -p $(OUT)
 	$(BIN)/simshear run configs/oda_dense.yaml -o $(OUT)/oda_dense.h5 --overwrite
 	$(BIN)/simshear analyze $(OUT)/oda_dense.h5 -o $(OUT)/oda_dense
@@ -84,7 +93,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check simshear tests scripts
 	$(BIN)/ruff format --check simshear tests scripts
 
-bench: $(STAMP)
+bench: $(CORE)
 	$(BIN)/python scripts/bench_core.py
 
 clean:

@@ -51,6 +51,7 @@ from simshear.core.dispatch import (
     K_WALL,
     NKERN,
     Kernels,
+    gc_paused,
 )
 from simshear.core.integrate import critical_timestep
 from simshear.core.laws import hertz_mindlin, linear
@@ -83,6 +84,7 @@ from simshear.core.neighbors import (
     GRID_PROTO,
     build_rows,
     finish_rebuild,
+    grid_capacity,
     rebuild,
     rebuild_par,
     spatial_order,
@@ -484,6 +486,7 @@ class Engine:
             count=np.zeros(2, dtype=np.int64),
             needs=np.zeros(nch, dtype=np.int64),
             kern=np.zeros(NKERN, dtype=np.int64),
+            grid=np.zeros(grid_capacity(n), dtype=np.int64),
         )
 
     def _lists_now(self) -> None:
@@ -1011,6 +1014,14 @@ def warmup(
     if v in _WARM:
         return 0.0
     t0 = time.perf_counter()
+    with gc_paused():
+        _warm(v)
+    _WARM.add(v)
+    return time.perf_counter() - t0
+
+
+def _warm(v: Variant) -> None:
+    """`warmup`'s tiny run of variant v (compiles what it uses)."""
     normal, tangential, damping, roll = v.model
     model = ContactModel(normal, tangential, damping, roll)
     extra = {"mur": 0.1, "beta_r": 2.0} if roll != "none" else {}
@@ -1035,5 +1046,3 @@ def warmup(
     e.run(2)
     e.contacts()
     e.energy()
-    _WARM.add(v)
-    return time.perf_counter() - t0

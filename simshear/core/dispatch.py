@@ -16,6 +16,9 @@ raises (error_model "numpy", no exceptions in the core), and an error status wou
 
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
+
 import numpy as np
 from numba import typeof, types
 from numba.core import cgutils
@@ -64,6 +67,22 @@ def address(kernel, args: tuple) -> int:
     return int(cres.library.get_pointer_to_function(cres.fndesc.mangled_name))
 
 
+@contextmanager
+def gc_paused():
+    """Python's cyclic garbage collector off while numba compiles: a compile makes about a million
+    Python objects (IR, types, llvmlite values), most of them alive until it ends, and the collector
+    walks all of them again at every collection of the older generations. Measured on the serial
+    variant from an empty cache: 15% of the compile's CPU time (median of four interleaved rounds, 10.0
+    s with the collector, 8.5 s without). What the compile leaves as garbage is collected afterwards."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 class Kernels:
     """The addresses of a loop's kernels by the types of the bundles they are called with (compiled once
     per process and type; numba's cache keeps them across processes)."""
@@ -79,8 +98,9 @@ class Kernels:
         out = self._seen.get(key)
         if out is None:
             out = np.zeros(NKERN, dtype=np.int64)
-            for slot, (kernel, args) in self._table.items():
-                out[slot] = address(kernel, args(*bundles))
+            with gc_paused():
+                for slot, (kernel, args) in self._table.items():
+                    out[slot] = address(kernel, args(*bundles))
             self._seen[key] = out
         return out
 

@@ -59,11 +59,13 @@ JIT_KERNEL = dict(JIT, no_cpython_wrapper=True)
 JIT_KERNEL_PAR = dict(JIT_PAR, no_cpython_wrapper=True)
 
 #: options for the kernels of every step (the sweeps, the step's close, the parallel step's deferred
-#: rows) and the serial loop: compiled without numba's reference counting (NRT). They allocate nothing,
-#: so the only reference counts they would make are an atomic increment and decrement of every array
-#: they take out of a bundle, at each call: about 370 a step, 15% of a step of the 467-disk device (the
-#: measure is in docs/explanation/performance.md). A kernel that allocates (the list rebuild) keeps them.
+#: rows, the list rebuild) and the serial loop: compiled without numba's reference counting (NRT). They
+#: allocate nothing (the rebuild's cell grid is a buffer of `layout.Work`), so the only reference counts
+#: they would make are an atomic increment and decrement of every array they take out of a bundle, at
+#: each call: about 370 a step, 15% of a step of the 467-disk device (the measure is in
+#: docs/explanation/performance.md). A kernel that allocated would not compile with these options.
 JIT_STEP = dict(JIT_KERNEL, _nrt=False)
+JIT_STEP_PAR = dict(JIT_KERNEL_PAR, _nrt=False)
 JIT_LOOP = dict(JIT, _nrt=False)
 #: the parallel loop likewise (its parallel region passes the bundles to the threads; nothing allocates)
 JIT_LOOP_PAR = dict(JIT_PAR, _nrt=False)

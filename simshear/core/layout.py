@@ -75,8 +75,11 @@ Law = namedtuple("Law", "prm normal damping tangential rolling")
 #: (chunks, NVIR) the periodic cell's sums, wrec_f (chunks, W, 2), wrec_m, wrec_n (chunks, W) the wall
 #: records of each chunk, tally (chunks, NTALLY) energy terms and largest displacement, flags (chunks,)
 #: status, count (2,) int64 contacts recorded (walls, all), needs (chunks,) a parallel rebuild's slots,
-#: kern (NKERN,) int64 the kernels' addresses (`simshear.core.dispatch`)
-Work = namedtuple("Work", "bounds dfirst gwin cb ghost vir wrec_f wrec_m wrec_n tally flags count needs kern")
+#: kern (NKERN,) int64 the kernels' addresses (`simshear.core.dispatch`), grid (`neighbors.grid_capacity`,)
+#: int64 the list rebuild's cell grid (so that no kernel allocates)
+Work = namedtuple(
+    "Work", "bounds dfirst gwin cb ghost vir wrec_f wrec_m wrec_n tally flags count needs kern grid"
+)
 
 #: the counters and the energy budget: ctr (1,) COUNTERS, energy (1,) ENERGY
 Clock = namedtuple("Clock", "ctr energy")

@@ -21,7 +21,7 @@ from numba import njit, prange
 
 from simshear.core import CELL_TOO_SMALL, OUT_OF_BOUNDS, SLOT_OVERFLOW, WALL_OVERFLOW
 from simshear.core.dispatch import K_FINISH, K_ROWS, call
-from simshear.core.flags import JIT_HELPER, JIT_INLINE, JIT_KERNEL, JIT_KERNEL_PAR
+from simshear.core.flags import JIT_HELPER, JIT_INLINE, JIT_STEP, JIT_STEP_PAR
 from simshear.core.periodic import is_periodic, min_image, wrap_for_build
 from simshear.core.walls import nearest_point
 
@@ -35,19 +35,36 @@ def spatial_order(pos: np.ndarray, cell: float) -> np.ndarray:
     return np.lexsort((x, cx, cy))
 
 
+def grid_capacity(n: int) -> int:
+    """Length of the int64 buffer `cell_grid` works in for n particles: at most 4 n + 16 cells (the grid
+    is coarsened beyond that), each with its start and fill position, and each particle's cell and
+    place (`layout.Work.grid`)."""
+    cells = 4 * int(n) + 16
+    size = 2 * cells + 1 + 2 * int(n)
+    return size
+
+
 @njit(**JIT_HELPER)
-def cell_grid(pos, h, n, cell):
+def cell_grid(pos, h, n, cell, buf):
     """Counting-sort cell list with cells of at least h m: over the periodic cell (`layout.BOX`, the
-    particles wrapped into it), else over the bounding box of the particles. Returns (xmin, ymin, hx, hy,
-    nx, ny, start (ncell+1,), items (n,)); a periodic cell of fewer than 3 x 3 cells gives nx or ny < 3
-    (the caller refuses it) and empty lists."""
+    particles wrapped into it), else over the bounding box of the particles; at most 4 n + 16 cells (a
+    coarser grid beyond: a single escaped particle, or a dilute periodic cell, must not make it huge).
+    Works in `buf` (`grid_capacity(n)` int64; nothing is allocated). Returns (xmin, ymin, hx, hy, nx, ny,
+    start (ncell+1,), items (n,)), views of buf; a periodic cell of fewer than 3 x 3 cells gives nx or
+    ny < 3 (the caller refuses it) and an empty grid."""
+    cap = 4 * n + 16
     if is_periodic(cell):
         bx = cell[0]
-        nx = int(bx.lx / h)
-        ny = int(bx.ly / h)
+        nx = np.int64(bx.lx / h)
+        ny = np.int64(bx.ly / h)
         if nx < 3 or ny < 3:
-            return bx.x0, bx.y0, h, h, nx, ny, np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.int32)
-        return _fill_grid(pos, n, (bx.x0, bx.y0, bx.lx / nx, bx.ly / ny), nx, ny)
+            return bx.x0, bx.y0, h, h, nx, ny, buf[:1], buf[1:1]
+        while nx * ny > cap:  # fewer, larger cells (each still >= h), never fewer than 3 a side
+            if nx >= ny and nx > 3:
+                nx = max(3, (2 * nx) // 3)
+            else:
+                ny = max(3, (2 * ny) // 3)
+        return _fill_grid(pos, n, (bx.x0, bx.y0, bx.lx / nx, bx.ly / ny), nx, ny, buf)
     xmin = pos[0, 0]
     xmax = xmin
     ymin = pos[0, 1]
@@ -59,31 +76,38 @@ def cell_grid(pos, h, n, cell):
         xmax = max(xmax, x)
         ymin = min(ymin, y)
         ymax = max(ymax, y)
-    # a single escaped particle must not make the grid huge
     while True:
-        nx = int((xmax - xmin) / h) + 1
-        ny = int((ymax - ymin) / h) + 1
-        if nx * ny <= 4 * n + 16:
+        nx = np.int64((xmax - xmin) / h) + 1
+        ny = np.int64((ymax - ymin) / h) + 1
+        if nx * ny <= cap:
             break
         h *= 1.5
-    return _fill_grid(pos, n, (xmin, ymin, h, h), nx, ny)
+    return _fill_grid(pos, n, (xmin, ymin, h, h), nx, ny, buf)
 
 
 @njit(**JIT_HELPER)
-def _fill_grid(pos, n, frame, nx, ny):
+def _fill_grid(pos, n, frame, nx, ny, buf):
+    """The counting sort of `cell_grid` into buf: start (ncell + 1,), the fill positions (ncell,), each
+    particle's cell (n,) and the particles in cell order, items (n,)."""
     xmin, ymin, hx, hy = frame
     ncell = nx * ny
-    start = np.zeros(ncell + 1, dtype=np.int64)
-    cid = np.empty(n, dtype=np.int64)
+    start = buf[: ncell + 1]
+    fill = buf[ncell + 1 : 2 * ncell + 1]
+    cid = buf[2 * ncell + 1 : 2 * ncell + 1 + n]
+    items = buf[2 * ncell + 1 + n : 2 * ncell + 1 + 2 * n]
+    for c in range(ncell + 1):
+        start[c] = 0
     for i in range(n):
         # min(): a wrapped coordinate may round to the cell's far edge
-        c = min(int((pos[i, 0] - xmin) / hx), nx - 1) + nx * min(int((pos[i, 1] - ymin) / hy), ny - 1)
+        c = min(np.int64((pos[i, 0] - xmin) / hx), nx - 1) + nx * min(
+            np.int64((pos[i, 1] - ymin) / hy), ny - 1
+        )
         cid[i] = c
         start[c + 1] += 1
     for c in range(ncell):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    items = np.empty(n, dtype=np.int32)
+    for c in range(ncell):
+        fill[c] = start[c]
     for i in range(n):
         c = cid[i]
         items[fill[c]] = i
@@ -91,7 +115,7 @@ def _fill_grid(pos, n, frame, nx, ny):
     return xmin, ymin, hx, hy, nx, ny, start, items
 
 
-@njit(**JIT_KERNEL)
+@njit(**JIT_STEP)
 def build_rows(i0, i1, b, h, grid, cell, skin):
     """Half Verlet rows i0..i1-1 of the scratch lists of h (`Lists`), each partner's history row carried
     over from the old rows, over the `cell_grid` result `grid` (skin m); in a periodic cell the partners
@@ -114,8 +138,8 @@ def build_rows(i0, i1, b, h, grid, cell, skin):
         xi = pos[i, 0]
         yi = pos[i, 1]
         ri = rad[i] + skin
-        cx = min(int((xi - xmin) / hx), nx - 1)
-        cy = min(int((yi - ymin) / hy), ny - 1)
+        cx = min(np.int64((xi - xmin) / hx), nx - 1)
+        cy = min(np.int64((yi - ymin) / hy), ny - 1)
         c = 0
         if per:
             for dyc in range(-1, 2):
@@ -128,8 +152,8 @@ def build_rows(i0, i1, b, h, grid, cell, skin):
                     gy -= ny
                     sx = -off
                 xa = xi + sx - xmin
-                g0 = int(math.floor((xa - ri - rmax) / hx))
-                g1 = min(int(math.floor((xa + ri + rmax) / hx)), g0 + nx - 1)
+                g0 = math.floor((xa - ri - rmax) / hx)
+                g1 = min(math.floor((xa + ri + rmax) / hx), g0 + nx - 1)
                 for gg in range(g0, g1 + 1):
                     g = gg % nx + nx * gy
                     for q in range(start[g], start[g + 1]):
@@ -227,27 +251,27 @@ def _set_margin(rad, skin, cell):
 
 
 @njit(**JIT_HELPER)
-def _start(b, bnd, prm, clk):
+def _start(b, bnd, prm, clk, buf):
     """A rebuild's first part: a periodic cell's particles wrapped back into it (the velocity jumps
-    booked as boundary work), then the cell grid. Returns the grid (None-free: nx or ny < 3 for a
-    periodic cell too small, see `cell_grid`)."""
+    booked as boundary work), then the cell grid in buf (`layout.Work.grid`). Returns the grid
+    (None-free: nx or ny < 3 for a periodic cell too small, see `cell_grid`)."""
     cell = bnd.cell
     wrap_for_build(cell, b, clk.energy)
     skin = prm[0].skin
-    return cell_grid(b.pos, _set_margin(b.rad, skin, cell), b.pos.shape[0], cell)
+    return cell_grid(b.pos, _set_margin(b.rad, skin, cell), b.pos.shape[0], cell, buf)
 
 
 #: the grid's type for compiling `build_rows` (`cell_grid` returns one of these)
-GRID_PROTO = (0.0, 0.0, 1.0, 1.0, 1, 1, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int32))
+GRID_PROTO = (0.0, 0.0, 1.0, 1.0, 1, 1, np.zeros(2, dtype=np.int64), np.zeros(0, dtype=np.int64))
 
 
-@njit(**JIT_KERNEL)
+@njit(**JIT_STEP)
 def rebuild(b, h, bnd, prm, work, clk):
     """The pending list rebuild (serial): both lists of h rebuilt into its scratch lists and copied
     back if nothing overflowed (the old lists are untouched on overflow, or in a periodic cell too small
     for its neighbour cells), then booked in clk (`finish_rebuild`); prm: the numerics (`layout.Law`'s
     prm, not the law: the rebuild compiles once for every contact model). Returns the status."""
-    grid = _start(b, bnd, prm, clk)
+    grid = _start(b, bnd, prm, clk, work.grid)
     if is_periodic(bnd.cell) and (grid[4] < 3 or grid[5] < 3):
         return CELL_TOO_SMALL
     kern = work.kern
@@ -255,10 +279,10 @@ def rebuild(b, h, bnd, prm, work, clk):
     return call(kern[K_FINISH], b, h, bnd, prm, clk, need)
 
 
-@njit(**JIT_KERNEL_PAR)
+@njit(**JIT_STEP_PAR)
 def rebuild_par(b, h, bnd, prm, work, clk):
     """As `rebuild`, the rows built in parallel chunks (each chunk writes only its own rows)."""
-    grid = _start(b, bnd, prm, clk)
+    grid = _start(b, bnd, prm, clk, work.grid)
     if is_periodic(bnd.cell) and (grid[4] < 3 or grid[5] < 3):
         return CELL_TOO_SMALL
     n = b.pos.shape[0]
@@ -275,7 +299,7 @@ def rebuild_par(b, h, bnd, prm, work, clk):
     return call(kern[K_FINISH], b, h, bnd, prm, clk, need)
 
 
-@njit(**JIT_KERNEL)
+@njit(**JIT_STEP)
 def finish_rebuild(b, h, bnd, prm, clk, need):
     """A rebuild's end (slot K_FINISH): the wall candidates, the scratch lists copied back unless
     something overflowed, and the rebuild booked (`book_rebuild`), given the rows' largest need of
