@@ -240,7 +240,7 @@ def _max_radius(rad):
     return m
 
 
-@njit(**JIT_HELPER)
+@njit(**JIT_INLINE)
 def _set_margin(rad, skin, cell):
     """The neighbour cell 2 r_max + skin [m]; a periodic cell keeps that plus a skin as its `margin`: a
     particle that far from every side at the build has no partner through the boundary (pairs.py)."""
@@ -301,43 +301,51 @@ def rebuild_par(b, h, bnd, prm, work, clk):
 
 @njit(**JIT_STEP)
 def finish_rebuild(b, h, bnd, prm, clk, need):
-    """A rebuild's end (slot K_FINISH): the wall candidates, the scratch lists copied back unless
-    something overflowed, and the rebuild booked (`book_rebuild`), given the rows' largest need of
-    slots. Returns the status."""
-    return book_rebuild(_finish(b, h, bnd, prm[0].skin, need), b, prm, clk)
-
-
-@njit(**JIT_HELPER)
-def _finish(b, h, walls, skin, need):
-    """Wall candidates, then the scratch lists copied into h unless something overflowed. Returns
-    (status, needed slots, needed wall capacity)."""
-    pos = b.pos
-    slots = h.nbr.shape[1]
-    if need > slots:
-        return SLOT_OVERFLOW, need, 0
-    nc = build_wall_candidates(b, h, walls, skin)
+    """A rebuild's end (slot K_FINISH), given the rows' largest need of slots: the wall candidates, the
+    scratch lists copied into h unless something overflowed, and the rebuild booked in clk. Returns the
+    status: 0 if the lists are valid and every particle is inside the bounding box, else the status to
+    stop with (on overflow the Engine grows the lists from clk's need_slots and need_wall_capacity).
+    One function rather than a chain of helpers: numba compiles, optimizes and emits each jitted
+    function on its own and again inside its caller."""
+    k = clk.ctr[0]
+    if need > h.nbr.shape[1]:
+        k.need_slots = need
+        k.need_wall_capacity = 0
+        return SLOT_OVERFLOW
+    nc = build_wall_candidates(b, h, bnd, prm[0].skin)
     if nc > h.wc_p.shape[0]:
-        return WALL_OVERFLOW, need, nc
+        k.need_slots = need
+        k.need_wall_capacity = nc
+        return WALL_OVERFLOW
+    pos = b.pos
     nbr, cnt, hist, xb = h.nbr, h.cnt, h.hist, h.x_build
+    s_nbr, s_cnt, s_hist = h.s_nbr, h.s_cnt, h.s_hist
     width = hist.shape[2]
     for i in range(pos.shape[0]):
-        k = h.s_cnt[i]
-        cnt[i] = k
-        for q in range(k):
-            nbr[i, q] = h.s_nbr[i, q]
+        m = s_cnt[i]
+        cnt[i] = m
+        for q in range(m):
+            nbr[i, q] = s_nbr[i, q]
             for u in range(width):
-                hist[i, q, u] = h.s_hist[i, q, u]
+                hist[i, q, u] = s_hist[i, q, u]
         xb[i, 0] = pos[i, 0]
         xb[i, 1] = pos[i, 1]
+    wc_p, wc_w, wc_hist = h.wc_p, h.wc_w, h.wc_hist
+    s_wc_p, s_wc_w, s_wc_hist = h.s_wc_p, h.s_wc_w, h.s_wc_hist
     for c in range(nc):
-        h.wc_p[c] = h.s_wc_p[c]
-        h.wc_w[c] = h.s_wc_w[c]
+        wc_p[c] = s_wc_p[c]
+        wc_w[c] = s_wc_w[c]
         for u in range(width):
-            h.wc_hist[c, u] = h.s_wc_hist[c, u]
+            wc_hist[c, u] = s_wc_hist[c, u]
     h.wc_n[0] = nc
-    for k in range(h.wall_disp.shape[0]):
-        h.wall_disp[k] = 0.0
-    return 0, need, nc
+    wdisp = h.wall_disp
+    for w in range(wdisp.shape[0]):
+        wdisp[w] = 0.0
+    k.rebuild = 0
+    k.n_rebuild += 1
+    if not _bbox_ok(pos, prm):
+        return OUT_OF_BOUNDS
+    return 0
 
 
 @njit(**JIT_INLINE)
@@ -349,20 +357,3 @@ def _bbox_ok(pos, prm):
         if not (x >= p.xmin and x <= p.xmax and y >= p.ymin and y <= p.ymax):
             return False
     return True
-
-
-@njit(**JIT_HELPER)
-def book_rebuild(result, b, prm, clk):
-    """Book a rebuild's (status, slots, wall capacity): 0 if the lists are valid and every particle is
-    inside the bounding box, else the status to stop with (the Engine grows the lists on overflow)."""
-    st, ns, nc = result
-    k = clk.ctr[0]
-    if st != 0:
-        k.need_slots = ns
-        k.need_wall_capacity = nc
-        return st
-    k.rebuild = 0
-    k.n_rebuild += 1
-    if not _bbox_ok(b.pos, prm):
-        return OUT_OF_BOUNDS
-    return 0
