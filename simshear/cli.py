@@ -142,13 +142,15 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="print nothing but errors")] = False,
 ) -> None:
     """Run a scene from its config and write every result to one HDF5 file."""
-    from simshear import runner
-
+    # the runner (numba and the engine: about 0.7 s) is imported once the input is known to be valid,
+    # so that a mistyped config or option is reported in about half a second
     if resume:
         if out or overwrite:
             raise ConfigError(
                 "--resume continues a run in its own file: --out and --overwrite are not allowed"
             )
+        from simshear import runner
+
         summary = runner.resume(_plain_path(path, "PATH"), quiet=quiet, overrides=set_ or [])
     else:
         from simshear import config as cfgmod
@@ -158,6 +160,8 @@ def run(
         target = _plain_path(out, "--out") if out is not None else Path(f"{cfg.name}.h5")
         if not quiet:
             _echo_plan(cfg)
+        from simshear import runner
+
         summary = runner.run_config(cfg, target, quiet=quiet, overwrite=overwrite)
     if not quiet:
         typer.echo(summary.line())

@@ -279,6 +279,7 @@ def test_several_settings_get_every_figure_by_default(seeds, tmp_path):
 # Worker processes
 
 
+@pytest.mark.slow
 def test_two_workers_write_the_same_files_as_one(seeds, tmp_path):
     runs = _copies(seeds, tmp_path / "runs", (3, 4))
     kw = dict(figures="all", cache=False, parts=("series", "fabric"))  # roses and specimen pictures too
@@ -319,6 +320,7 @@ def test_the_command_line_takes_jobs_figures_and_no_cache(seeds, tmp_path):
 # Figures drawn later, from the files
 
 
+@pytest.mark.slow
 def test_figures_drawn_later_are_those_of_the_analysis(seeds, tmp_path, monkeypatch):
     runs = _copies(seeds, tmp_path / "runs", (3, 4))
     report.analyze_runs(runs[:1], tmp_path / "drawn")  # one run: every figure, drawn with its numbers

@@ -201,6 +201,7 @@ def test_progress_modes():
     assert not pg.in_jupyter()
 
 
+@pytest.mark.slow
 def test_the_tutorial_notebook_runs_and_shows_the_command_lines_numbers(tmp_path, tiny_run):
     nbformat = pytest.importorskip("nbformat", reason="the docs extra (make install)")
     nbclient = pytest.importorskip("nbclient", reason="the docs extra (make install)")

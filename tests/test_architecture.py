@@ -26,6 +26,7 @@ law is applied in one pair sweep and one wall sweep, and functions stay short en
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import shutil
 import subprocess
@@ -100,7 +101,9 @@ OPTIONAL = (
 ENTRY_POINTS = ("simshear", "simshear.cli", "simshear.api")
 
 
+@functools.cache
 def _tree(path: Path) -> ast.Module:
+    """The parsed file (parsed once per session; the tests only read the trees)."""
     return ast.parse(path.read_text(), filename=str(path))
 
 
@@ -254,16 +257,23 @@ def test_core_and_scenes_do_not_import_the_analysis(layer):
     assert not {k: v for k, v in bad.items() if v}
 
 
-def _callers(name: str) -> set[str]:
-    """(module, function) pairs that call `name`."""
-    out = set()
+@functools.cache
+def _call_index() -> dict[str, frozenset[str]]:
+    """name -> the "module:function" pairs of SOURCES that call it by that name (a nested function's
+    calls count for it and for the functions around it)."""
+    out: dict[str, set[str]] = {}
     for p in SOURCES:
         for fn in ast.walk(_tree(p)):
             if isinstance(fn, ast.FunctionDef):
                 for node in ast.walk(fn):
-                    if isinstance(node, ast.Call) and getattr(node.func, "id", None) == name:
-                        out.add(f"{p.relative_to(PKG)}:{fn.name}")
-    return out
+                    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+                        out.setdefault(node.func.id, set()).add(f"{p.relative_to(PKG)}:{fn.name}")
+    return {k: frozenset(v) for k, v in out.items()}
+
+
+def _callers(name: str) -> set[str]:
+    """(module, function) pairs that call `name`."""
+    return set(_call_index().get(name, ()))
 
 
 def test_one_pair_sweep_and_one_wall_sweep_apply_the_contact_model():

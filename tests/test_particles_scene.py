@@ -124,6 +124,7 @@ def test_resumed_particles_run_equals_the_uninterrupted_one(tmp_path):
     assert read_run(out).status["state"] == "complete"
 
 
+@pytest.mark.slow
 def test_sigterm_interrupts_a_particles_run_resumably(tmp_path):
     import signal
     import subprocess

@@ -389,6 +389,7 @@ def test_study_stops_on_a_signal_with_130_and_a_rerun_reuses_the_finished_runs(t
     assert {h: (runs / f"{h}.h5").stat().st_mtime_ns for h in finished} == finished
 
 
+@pytest.mark.slow
 def test_a_killed_study_resumes_its_interrupted_run(tmp_path):
     """Issue 20: the study deleted an interrupted run and started it again; as a sweep it resumes it
     from its checkpoint, bit for bit the run it would have been."""

@@ -273,6 +273,7 @@ def _finish_and_compare(out: Path, reference: Path) -> None:
     assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
 
 
+@pytest.mark.slow
 def test_sigint_stops_the_sweep_with_130_and_a_rerun_finishes_it(tmp_path, reference):
     out = tmp_path / "int"
     cmd = [sys.executable, "-m", "simshear", "sweep", TINY, *GRID, *SHORT, "-o", str(out), "-j", "2"]
@@ -309,6 +310,7 @@ def _workers(pid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="finds the workers through /proc (Linux)")
 def test_sigkill_of_a_worker_loses_only_its_run(tmp_path, reference):
     out = tmp_path / "kill"
@@ -344,6 +346,7 @@ def test_two_worker_processes_give_the_same_sweep(tmp_path, reference):
     assert_same_runs(out, reference)
 
 
+@pytest.mark.slow
 def test_print_commands_piped_to_sh_gives_the_same_sweep(tmp_path, reference):
     out = tmp_path / "sh"
     r = sweep_cli(out, "--print-commands")
@@ -360,6 +363,7 @@ def test_print_commands_piped_to_sh_gives_the_same_sweep(tmp_path, reference):
     assert_same_runs(out, reference)
 
 
+@pytest.mark.slow
 def test_index_over_every_run_gives_the_same_sweep(tmp_path, reference):
     out = tmp_path / "idx"
     r = sweep_cli(out, "--count")
@@ -375,6 +379,7 @@ def test_index_over_every_run_gives_the_same_sweep(tmp_path, reference):
     assert (out / "runs.csv").read_text() == (reference / "runs.csv").read_text()
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_sweep(tmp_path, reference):
     pytest.importorskip(
         "dask.distributed", reason="the dask extra is not installed (pip install 'simshear[dask]')"
@@ -406,6 +411,7 @@ def test_ensemble_stats_are_mean_and_standard_error_over_the_realisations():
     assert (b["n"], b["q"]) == (1, 5.0) and np.isnan(b["se_q"])
 
 
+@pytest.mark.slow
 def test_analyze_sweep_directory(reference, tmp_path):
     out = tmp_path / "analysis"
     r = subprocess.run(

@@ -231,7 +231,7 @@ def run_serial(nsteps, b, h, bnd, law, work, clk, rec):
             work.cb[1] = h.wc_n[0]
         if nsteps == 0 and not record:
             break
-        _chunk(0, b, h, bnd, law, work, clk, rec)
+        _chunk(np.int64(0), b, h, bnd, law, work, clk, rec)
         if record:
             break
         status = call(kern[K_CLOSE], b, h, bnd, law.prm, work, clk)
@@ -272,7 +272,10 @@ def run_parallel(nsteps, b, h, bnd, law, work, clk, rec):
                 break
             _wall_chunks(h.wc_p, h.wc_n[0], bounds, cb)
         for c in prange(nchunk):
-            _chunk(c, b, h, bnd, law, work, clk, rec)
+            # int64 as in the serial loop, so that both loops share one compiled chunk (with the literal 0
+            # and prange's index, typed int64 before the parfor pass and uint64 in it, numba compiled
+            # three, about 0.5 s each)
+            _chunk(np.int64(c), b, h, bnd, law, work, clk, rec)
         call(kern[K_DEFER], b, h, bnd, law.prm, work, clk)
         status = call(kern[K_CLOSE], b, h, bnd, law.prm, work, clk)
         done += 1
