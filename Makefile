@@ -12,19 +12,19 @@ PYTEST_ARGS ?=
 # The environment is rebuilt when pyproject.toml changes (the stamps are older than it). Two stages:
 # simshear and what it needs to run (make run, make bench: about 13 s of pip on a fresh clone), then the
 # developer's tools and the optional executors and tables (make test, lint, docs: 18 s more).
-# --no-compile: pip would byte-compile every file of every package (5-9 s of the 13-22 s of the first
+#: pip would byte-compile every file of every package (5-9 s of the 13-22 s of the first
 # stage, measured); Python compiles the modules a program imports when it first imports them.
 $(CORE): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile -e .
+	$(BIN)/python -m pip install --quiet -e .
 	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 8 s), so that
 	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling
 	$(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')"
 	touch $(CORE)
 
 $(STAMP): $(CORE)
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs]'
 	touch $(STAMP)
 
 install-core: $(CORE)
