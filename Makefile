@@ -12,19 +12,27 @@ PYTEST_ARGS ?=
 # The environment is rebuilt when pyproject.toml changes (the stamps are older than it). Two stages:
 # simshear and what it needs to run (make run, make bench: about 13 s of pip on a fresh clone), then the
 # developer's tools and the optional executors and tables (make test, lint, docs: 18 s more).
-#: pip would byte-compile every file of every package (5-9 s of the 13-22 s of the first
-# stage, measured); Python compiles the modules a program imports when it first imports them.
+# The packages' byte-code, on every core (pip's own byte-compile uses one): written even where
+# PYTHONDONTWRITEBYTECODE is set (as on the development machine), without which every process would
+# compile numpy, numba and matplotlib from source again (the fast suite took 388 s instead of 338).
+# A file that does not compile (some packages ship Python 2 examples) is skipped, as pip skips it.
+COMPILEALL = $(BIN)/python -m compileall -q -j 0 $(VENV)/lib >/dev/null 2>&1 || true
+
 $(CORE): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet --no-compile -e .
 	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 8 s), so that
-	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling
-	$(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')"
+	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling; meanwhile, on the
+	@# other core, the packages' byte-code (what pip does on one core first, 5-9 s, unless --no-compile)
+	($(COMPILEALL)) & \
+	  $(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')" \
+	  && wait
 	touch $(CORE)
 
 $(STAMP): $(CORE)
-	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs]'
+	$(COMPILEALL)
 	touch $(STAMP)
 
 install-core: $(CORE)
@@ -35,7 +43,8 @@ install: $(STAMP)
 # skipped when already done, so CI and developers can run it every time.
 EXTRAS := $(VENV)/.extras
 $(EXTRAS): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs,render,export,readers]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs,render,export,readers]'
+	$(COMPILEALL)
 	touch $(EXTRAS)
 
 install-extras: $(EXTRAS)
