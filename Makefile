@@ -16,7 +16,8 @@ PYTEST_ARGS ?=
 # PYTHONDONTWRITEBYTECODE is set (as on the development machine), without which every process would
 # compile numpy, numba and matplotlib from source again (the fast suite took 388 s instead of 338).
 # A file that does not compile (some packages ship Python 2 examples) is skipped, as pip skips it.
-COMPILEALL = $(BIN)/python -m compileall -q -j 0 $(VENV)/lib >/dev/null 2>&1 || true
+# $(call compileall,JOBS): JOBS 1 beside the kernel compile (which takes the other core), 0 every core.
+compileall = $(BIN)/python -m compileall -q -j $(1) $(VENV)/lib >/dev/null 2>&1 || true
 
 $(CORE): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,14 +26,14 @@ $(CORE): pyproject.toml
 	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 8 s), so that
 	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling; meanwhile, on the
 	@# other core, the packages' byte-code (what pip does on one core first, 5-9 s, unless --no-compile)
-	($(COMPILEALL)) & \
+	($(call compileall,1)) & \
 	  $(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')" \
 	  && wait
 	touch $(CORE)
 
 $(STAMP): $(CORE)
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs]'
-	$(COMPILEALL)
+	$(call compileall,0)
 	touch $(STAMP)
 
 install-core: $(CORE)
@@ -44,7 +45,7 @@ install: $(STAMP)
 EXTRAS := $(VENV)/.extras
 $(EXTRAS): $(STAMP)
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs,render,export,readers]'
-	$(COMPILEALL)
+	$(call compileall,0)
 	touch $(EXTRAS)
 
 install-extras: $(EXTRAS)
