@@ -86,13 +86,13 @@ docs-serve: $(STAMP)
 
 # Fast suite (a few minutes on 2 cores); slow validation runs are marked `slow`.
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -n 2 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -m "not slow" -n 2 --dist worksteal $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -m slow -n 2 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -m slow -n 2 --dist worksteal $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n 2 --dist worksteal $(PYTEST_ARGS)
 
 # The paper's dense test end to end: run, then analyse (a rerun replaces out/oda_dense.h5, kept until
 # the new run has written its first data).

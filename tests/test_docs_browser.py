@@ -112,7 +112,18 @@ def _dom(tmp_path: Path, url: str) -> _Ids:
     return p
 
 
-@pytest.mark.parametrize("page", ["", "reference/config/", "reference/cli/", "reference/python-api/"])
+# the landing page in the fast suite (the config reference's keys are checked in the browser below);
+# the reference pages, each a Chromium start of about 3.5 s, in the slow suite
+@pytest.mark.parametrize(
+    "page",
+    [
+        "",
+        *(
+            pytest.param(p, marks=pytest.mark.slow)
+            for p in ("reference/config/", "reference/cli/", "reference/python-api/")
+        ),
+    ],
+)
 def test_the_page_renders(site, tmp_path, page):
     img = _screenshot(tmp_path, f"{site}/{page}", page.strip("/").replace("/", "_") or "index")
     _not_blank(img)

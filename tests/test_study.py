@@ -329,6 +329,7 @@ def test_replicas_below_one_exit_2(tmp_path):
 # Executors, interruption and bounds (issue 12; issue 10 case 10)
 
 
+@pytest.mark.slow
 def test_study_with_two_workers_gives_the_same_runs(tiny_study, tmp_path):
     from simshear.executors import Local
 
@@ -362,7 +363,7 @@ def _wait(p: subprocess.Popen, ready, timeout: float = 120.0) -> None:
         time.sleep(0.02)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)])
 def test_study_stops_on_a_signal_with_130_and_a_rerun_reuses_the_finished_runs(tmp_path, sig):
     cmd = _study_process(tmp_path)
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
