@@ -2,21 +2,41 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+CORE   := $(VENV)/.core
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 PYTEST_ARGS ?=
 
-.PHONY: install install-extras install-paraview install-chromium test test-all test-slow run lint bench docs docs-serve clean
+.PHONY: install install-core install-extras install-paraview install-chromium test test-all test-slow run lint bench docs docs-serve clean
 
-# The environment is rebuilt when pyproject.toml changes (the stamp is older than it).
-$(STAMP): pyproject.toml
+# The environment is rebuilt when pyproject.toml changes (the stamps are older than it). Two stages:
+# simshear and what it needs to run (make run, make bench: about 13 s of pip on a fresh clone), then the
+# developer's tools and the optional executors and tables (make test, lint, docs: 18 s more).
+# The packages' byte-code, on every core (pip's own byte-compile uses one): written even where
+# PYTHONDONTWRITEBYTECODE is set (as on the development machine), without which every process would
+# compile numpy, numba and matplotlib from source again (the fast suite took 388 s instead of 338).
+# A file that does not compile (some packages ship Python 2 examples) is skipped, as pip skips it.
+# $(call compileall,JOBS): JOBS 1 beside the kernel compile (which takes the other core), 0 every core.
+compileall = $(BIN)/python -m compileall -q -j $(1) $(VENV)/lib >/dev/null 2>&1 || true
+
+$(CORE): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs]'
-	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 10 s), so that
-	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling
-	$(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')"
+	$(BIN)/python -m pip install --quiet --no-compile -e .
+	@# compile the serial kernel once into numba's cache (simshear/core/__pycache__, about 8 s), so that
+	@# the first `make run` or `simshear run` loads it (0.2 s) instead of compiling; meanwhile, on the
+	@# other core, the packages' byte-code (what pip does on one core first, 5-9 s, unless --no-compile)
+	($(call compileall,1)) & \
+	  $(BIN)/python -c "from simshear.engine import warmup; print(f'numba kernels compiled in {warmup(1):.1f} s')" \
+	  && wait
+	touch $(CORE)
+
+$(STAMP): $(CORE)
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs]'
+	$(call compileall,0)
 	touch $(STAMP)
+
+install-core: $(CORE)
 
 install: $(STAMP)
 
@@ -24,7 +44,8 @@ install: $(STAMP)
 # skipped when already done, so CI and developers can run it every time.
 EXTRAS := $(VENV)/.extras
 $(EXTRAS): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,dask,api,docs,render,export,readers]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,dask,api,docs,render,export,readers]'
+	$(call compileall,0)
 	touch $(EXTRAS)
 
 install-extras: $(EXTRAS)
@@ -65,17 +86,17 @@ docs-serve: $(STAMP)
 
 # Fast suite (a few minutes on 2 cores); slow validation runs are marked `slow`.
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -n 2 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -m "not slow" -n 2 --dist worksteal $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -m slow -n 2 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -m slow -n 2 --dist worksteal $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n 2 --dist worksteal $(PYTEST_ARGS)
 
 # The paper's dense test end to end: run, then analyse (a rerun replaces out/oda_dense.h5, kept until
 # the new run has written its first data).
-run: $(STAMP)
+run: $(CORE)
 	mkdir -p $(OUT)
 	$(BIN)/simshear run configs/oda_dense.yaml -o $(OUT)/oda_dense.h5 --overwrite
 	$(BIN)/simshear analyze $(OUT)/oda_dense.h5 -o $(OUT)/oda_dense
@@ -84,7 +105,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check simshear tests scripts
 	$(BIN)/ruff format --check simshear tests scripts
 
-bench: $(STAMP)
+bench: $(CORE)
 	$(BIN)/python scripts/bench_core.py
 
 clean:
