@@ -95,7 +95,6 @@ def validate(
     """Validate each CONFIG and print its resolved config with the figures derived from it; with several
     files, each under a header line, every file checked (exit 2 if any is invalid)."""
     from simshear import config as cfgmod
-    from simshear.plan import plan
 
     failed, bad = 0, 0
     for k, path in enumerate(configs):
@@ -103,6 +102,10 @@ def validate(
             typer.echo(("" if k == 0 else "\n") + f"==> {path} <==")
         try:
             cfg = cfgmod.load(path, set_ or [])
+            # the plan (it loads numba and the engine, about 0.7 s) once the config is valid, so that a
+            # mistyped config is reported in about half a second
+            from simshear.plan import plan
+
             plan(cfg)  # refuses what cannot run (budgets, memory, timestep) before printing anything
         except SimshearError as exc:
             if len(configs) == 1 or _state["debug"]:
