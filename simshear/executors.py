@@ -21,8 +21,9 @@ to be resumed) and `Interrupted` is raised (exit 130). `on_event(kind, key, deta
 from __future__ import annotations
 
 import multiprocessing as mp
+import multiprocessing.connection as mpc
 import os
-import queue
+import pickle
 import signal
 import sys
 import threading
@@ -141,10 +142,11 @@ def _one_line(exc: BaseException) -> str:
 ORPHAN_CHECK_S = 0.5
 
 
-def _stop_when_orphaned(results_out, period: float = ORPHAN_CHECK_S) -> None:
+def _stop_when_orphaned(period: float = ORPHAN_CHECK_S) -> None:
     """A worker whose parent died (SIGKILL of the sweep) sends itself SIGTERM: its run checkpoints and
     marks its file interrupted within a couple of seconds, instead of running on unseen (a rerun would
-    meet its lock); a daemon thread, since the main thread is inside the run."""
+    meet its lock); a daemon thread, since the main thread is inside the run. (Its reports then fail on
+    the closed pipe, which ends the worker.)"""
     parent = mp.parent_process()
     if parent is None:
         return
@@ -152,54 +154,82 @@ def _stop_when_orphaned(results_out, period: float = ORPHAN_CHECK_S) -> None:
     def watch() -> None:
         while parent.is_alive():
             wallclock.sleep(period)
-        results_out.cancel_join_thread()  # nobody reads the results any more: do not wait at exit
         os.kill(os.getpid(), signal.SIGTERM)
 
     threading.Thread(target=watch, name="simshear-orphan-watch", daemon=True).start()
 
 
 def _worker(tasks_in, results_out) -> None:
-    """A worker process: run tasks until told to stop (None); report start, result or error."""
+    """A worker process: run tasks until told to stop (None); report start, result or error on its own
+    pipe (results_out, a write-only Connection: see `_pool`)."""
     # the parent decides what a Ctrl-C means (it forwards SIGTERM to busy workers); a run in progress
     # installs its own handlers, which checkpoint and stop it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _stop_when_orphaned(results_out)
+    _stop_when_orphaned()
     while True:
         item = tasks_in.get()
         if item is None:
             return
         key, fn, args = item
-        results_out.put((key, "start", os.getpid()))
+        results_out.send((key, "start", os.getpid()))
         try:
             value = fn(*args)
         except Interrupted as exc:
-            results_out.put((key, "interrupted", _one_line(exc)))
+            results_out.send((key, "interrupted", _one_line(exc)))
             return
         except Exception as exc:  # noqa: BLE001
-            results_out.put((key, "error", _one_line(exc)))
+            results_out.send((key, "error", _one_line(exc)))
             continue
-        results_out.put((key, "done", value))
+        results_out.send((key, "done", value))
 
 
 @dataclass
 class _Slot:
     proc: Any
     inbox: Any
+    conn: Any  # the read end of the worker's own result pipe (None once it is closed)
     key: str | None = None  # the task it is running
 
 
+def _receive(slot: _Slot, handle) -> None:
+    """Handle one report waiting on the slot's pipe; a pipe that ends, or a report cut short (the
+    worker was killed while it wrote), closes it: the worker is gone, and its task is reported lost."""
+    try:
+        msg = slot.conn.recv()
+    except (EOFError, OSError, pickle.UnpicklingError, ValueError):
+        slot.conn.close()
+        slot.conn = None
+        return
+    handle(*msg)
+
+
+def _poll(slots, handle, timeout: float) -> None:
+    """Wait up to `timeout` s for reports on the workers' pipes and handle every one that came."""
+    conns = {s.conn: s for s in slots if s.conn is not None}
+    if not conns:
+        wallclock.sleep(timeout)
+        return
+    for c in mpc.wait(list(conns), timeout=timeout):
+        _receive(conns[c], handle)
+
+
 def _pool(fn, tasks, jobs: int, on_event) -> dict[str, Outcome]:
+    """N worker processes. Each has its own task queue and its own result pipe: a worker killed while it
+    reports (SIGKILL, out of memory) can leave a shared queue's lock taken and its stream cut, after
+    which no other worker's report would arrive (seen: a sweep that hung after SIGKILL of both
+    workers); with a pipe per worker only the killed one's pipe is lost, and it is discarded with it."""
     ctx = mp.get_context("spawn")  # no forked numba or HDF5 state: each worker starts clean
-    results = ctx.Queue()
     pending = list(tasks)
     out: dict[str, Outcome] = {}
     slots: list[_Slot] = []
 
     def spawn() -> _Slot:
         inbox = ctx.Queue()
-        p = ctx.Process(target=_worker, args=(inbox, results), daemon=True)
+        r, w = ctx.Pipe(duplex=False)
+        p = ctx.Process(target=_worker, args=(inbox, w), daemon=True)
         p.start()
-        return _Slot(p, inbox)
+        w.close()  # the worker's end: the read end sees EOF when the worker is gone
+        return _Slot(p, inbox, r)
 
     def handle(key, kind, detail) -> None:
         slot = next((s for s in slots if s.key == key), None)
@@ -230,13 +260,10 @@ def _pool(fn, tasks, jobs: int, on_event) -> dict[str, Outcome]:
                         key, args = pending.pop(0)
                         s.key = key
                         s.inbox.put((key, fn, args))
-                try:
-                    handle(*results.get(timeout=0.2))
-                except queue.Empty:
-                    pass
+                _poll(slots, handle, 0.2)
                 for i, s in enumerate(slots):
                     if not s.proc.is_alive():
-                        _drain(results, handle)
+                        _drain(s, handle)
                         if s.key is not None:  # it died with a task: only that task is lost
                             code = s.proc.exitcode
                             how = (
@@ -247,10 +274,13 @@ def _pool(fn, tasks, jobs: int, on_event) -> dict[str, Outcome]:
                             out[s.key] = Outcome("lost", message=f"worker process {s.proc.pid} {how}")
                             on_event("lost", s.key, out[s.key].message)
                             s.key = None
+                        if s.conn is not None:
+                            s.conn.close()
+                            s.conn = None
                         if pending:
                             slots[i] = spawn()
             if stop.signal:
-                _stop_workers(slots, results, handle)
+                _stop_workers(slots, handle)
                 raise Interrupted(
                     f"interrupted by {stop.signal}; finished runs are kept, rerun to do the rest"
                 )
@@ -263,29 +293,27 @@ def _pool(fn, tasks, jobs: int, on_event) -> dict[str, Outcome]:
                 if s.proc.is_alive():
                     s.proc.kill()
                     s.proc.join()
+                if s.conn is not None:
+                    s.conn.close()
     return out
 
 
-def _drain(results, handle) -> None:
-    while True:
-        try:
-            handle(*results.get_nowait())
-        except queue.Empty:
-            return
+def _drain(slot: _Slot, handle) -> None:
+    """Every report left on the slot's pipe (its worker has ended)."""
+    while slot.conn is not None and slot.conn.poll():
+        _receive(slot, handle)
 
 
-def _stop_workers(slots, results, handle, timeout: float = 60.0) -> None:
+def _stop_workers(slots, handle, timeout: float = 60.0) -> None:
     """SIGTERM to the busy workers (their runs checkpoint and stop), then wait for their reports."""
     for s in slots:
         if s.key is not None and s.proc.is_alive():
             os.kill(s.proc.pid, signal.SIGTERM)
     t_end = wallclock.monotonic() + timeout
     while any(s.key and s.proc.is_alive() for s in slots) and wallclock.monotonic() < t_end:
-        try:
-            handle(*results.get(timeout=0.2))
-        except queue.Empty:
-            pass
-    _drain(results, handle)
+        _poll(slots, handle, 0.2)
+    for s in slots:
+        _drain(s, handle)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -62,3 +62,37 @@ def test_dask_local_cluster_gives_the_same_outcomes():
 def test_worker_count_is_bounded(jobs):
     with pytest.raises(ConfigError, match=f"-j {jobs}"):
         ex.execute(square_or_fail, TASKS, ex.Local(jobs))
+
+
+def echo(x: int) -> int:
+    return x
+
+
+def test_workers_killed_while_they_report_lose_only_their_tasks():
+    """Doubtful case (a sweep hung after SIGKILL of both its workers): tasks that return at once keep
+    the workers reporting all the time, and every third start kills its worker, so that kills land
+    while a worker writes. Each task ends ok or lost, the pool never hangs (with one queue shared by
+    the workers, a worker killed inside its put left the queue's lock taken and nothing more arrived)."""
+    import signal
+    import threading
+
+    kills = []
+
+    def on_event(kind, key, detail):
+        if kind == "start" and len(kills) < 6 and int(key) % 3 == 0:
+            kills.append(detail)
+            os.kill(detail, signal.SIGKILL)
+
+    box = {}
+    t = threading.Thread(
+        target=lambda: box.update(out=ex._pool(echo, [(str(i), (i,)) for i in range(40)], 2, on_event)),
+        daemon=True,
+    )
+    t.start()
+    t.join(120)
+    assert not t.is_alive(), "the pool hung after its workers were killed"
+    out = box["out"]
+    assert set(out) == {str(i) for i in range(40)}
+    assert {o.status for o in out.values()} <= {"ok", "lost"}
+    assert all(out[k].value == int(k) for k in out if out[k].status == "ok")
+    assert 1 <= sum(o.status == "lost" for o in out.values()) <= len(kills)
