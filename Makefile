@@ -12,6 +12,7 @@ PYTEST_ARGS ?=
 # The environment is rebuilt when pyproject.toml changes (the stamps are older than it). Two stages:
 # simshear and what it needs to run (make run, make bench: about 13 s of pip on a fresh clone), then the
 # developer's tools and the optional executors and tables (make test, lint, docs: 18 s more).
+#
 # The packages' byte-code, on every core (pip's own byte-compile uses one): written even where
 # PYTHONDONTWRITEBYTECODE is set (as on the development machine), without which every process would
 # compile numpy, numba and matplotlib from source again (the fast suite took 388 s instead of 338).

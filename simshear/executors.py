@@ -145,8 +145,8 @@ ORPHAN_CHECK_S = 0.5
 def _stop_when_orphaned(period: float = ORPHAN_CHECK_S) -> None:
     """A worker whose parent died (SIGKILL of the sweep) sends itself SIGTERM: its run checkpoints and
     marks its file interrupted within a couple of seconds, instead of running on unseen (a rerun would
-    meet its lock); a daemon thread, since the main thread is inside the run. (Its reports then fail on
-    the closed pipe, which ends the worker.)"""
+    meet its lock); a daemon thread, since the main thread is inside the run. (Its reports then find the
+    pipe closed, `_report`, which ends the worker.)"""
     parent = mp.parent_process()
     if parent is None:
         return
@@ -171,16 +171,29 @@ def _worker(tasks_in, results_out) -> None:
         if item is None:
             return
         key, fn, args = item
-        results_out.send((key, "start", os.getpid()))
+        if not _report(results_out, (key, "start", os.getpid())):
+            return
         try:
             value = fn(*args)
         except Interrupted as exc:
-            results_out.send((key, "interrupted", _one_line(exc)))
+            _report(results_out, (key, "interrupted", _one_line(exc)))
             return
         except Exception as exc:  # noqa: BLE001
-            results_out.send((key, "error", _one_line(exc)))
-            continue
-        results_out.send((key, "done", value))
+            report = (key, "error", _one_line(exc))
+        else:
+            report = (key, "done", value)
+        if not _report(results_out, report):
+            return
+
+
+def _report(results_out, msg) -> bool:
+    """Send a report to the parent; False if its end of the pipe is gone (the sweep died: the worker then
+    ends quietly, its run already checkpointed, rather than with a traceback)."""
+    try:
+        results_out.send(msg)
+    except OSError:  # BrokenPipeError: nobody reads any more
+        return False
+    return True
 
 
 @dataclass

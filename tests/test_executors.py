@@ -4,6 +4,8 @@ reported without stopping the others, and bad sizes are refused."""
 from __future__ import annotations
 
 import os
+import signal
+import threading
 
 import pytest
 
@@ -73,9 +75,6 @@ def test_workers_killed_while_they_report_lose_only_their_tasks():
     the workers reporting all the time, and every third start kills its worker, so that kills land
     while a worker writes. Each task ends ok or lost, the pool never hangs (with one queue shared by
     the workers, a worker killed inside its put left the queue's lock taken and nothing more arrived)."""
-    import signal
-    import threading
-
     kills = []
 
     def on_event(kind, key, detail):
@@ -85,7 +84,9 @@ def test_workers_killed_while_they_report_lose_only_their_tasks():
 
     box = {}
     t = threading.Thread(
-        target=lambda: box.update(out=ex._pool(echo, [(str(i), (i,)) for i in range(40)], 2, on_event)),
+        target=lambda: box.update(
+            out=ex.execute(echo, [(str(i), (i,)) for i in range(40)], ex.Local(2), on_event)
+        ),
         daemon=True,
     )
     t.start()
