@@ -42,6 +42,7 @@ from simshear.core import (
 from simshear.core import cache as _cache
 from simshear.core import laws as _laws  # noqa: F401 (registers the sub-models)
 from simshear.core.dispatch import (
+    K_CHUNK,
     K_CLOSE,
     K_DEFER,
     K_FINISH,
@@ -49,8 +50,11 @@ from simshear.core.dispatch import (
     K_REBUILD,
     K_ROWS,
     K_WALL,
+    LAW,
     NKERN,
+    NSTATE,
     Kernels,
+    by_reference,
     gc_paused,
 )
 from simshear.core.integrate import critical_timestep
@@ -78,7 +82,7 @@ from simshear.core.layout import (
     params,
     records,
 )
-from simshear.core.loop import close_step, defer_rows, ghost_windows, run_parallel, run_serial
+from simshear.core.loop import chunk, close_step, defer_rows, ghost_windows, run_parallel, run_serial
 from simshear.core.model import SLOTS, Contact, ContactModel
 from simshear.core.neighbors import (
     GRID_PROTO,
@@ -117,16 +121,18 @@ CHECKPOINT_SCHEMA = 2
 #: the numerics checkpointed as scalars
 _SCALARS = ("alpha", "dt", "skin", "overlap_limit", "threads", "dt_crit")
 
-#: the kernels each loop calls by address (`simshear.core.dispatch`), with their argument tuples
-_CHUNK_ARGS = lambda b, h, bnd, law, work, clk, rec: (0, b, h, bnd, law, work, rec)  # noqa: E731
-#: the kernels that do not evaluate contacts take the numerics (law.prm) in place of the law, so they
-#: compile once for every contact model
-_STATE_ARGS = lambda b, h, bnd, law, work, clk, rec: (b, h, bnd, law.prm, work, clk)  # noqa: E731
-_ROWS_ARGS = lambda b, h, bnd, law, work, clk, rec: (0, 1, b, h, GRID_PROTO, bnd.cell, 0.0)  # noqa: E731
-_FINISH_ARGS = lambda b, h, bnd, law, work, clk, rec: (b, h, bnd, law.prm, clk, 0)  # noqa: E731
+#: the kernels each loop calls by address (`simshear.core.dispatch`), with their argument tuples (of the
+#: bundles b, h, bnd, work, clk, law, rec): the chunk and the sweeps take them all by reference; the
+#: kernels that do not evaluate contacts take the state's reference (b, h, bnd, work, clk) and the
+#: numerics (law.prm), so they compile once for every contact model
+_CHUNK_ARGS = lambda *bundles: (0, by_reference(bundles))  # noqa: E731
+_STATE_ARGS = lambda *bundles: (by_reference(bundles[:NSTATE]), bundles[LAW].prm)  # noqa: E731
+_ROWS_ARGS = lambda *bundles: (0, 1, by_reference(bundles[:NSTATE]), GRID_PROTO, 0.0)  # noqa: E731
+_FINISH_ARGS = lambda *bundles: (by_reference(bundles[:NSTATE]), bundles[LAW].prm, 0)  # noqa: E731
 _SHARED = {
     K_WALL: (wall_sweep, _CHUNK_ARGS),
     K_PAIR: (pair_sweep, _CHUNK_ARGS),
+    K_CHUNK: (chunk, _CHUNK_ARGS),
     K_CLOSE: (close_step, _STATE_ARGS),
     K_ROWS: (build_rows, _ROWS_ARGS),
     K_FINISH: (finish_rebuild, _FINISH_ARGS),
@@ -503,12 +509,12 @@ class Engine:
         )  # fmt: skip
 
     def _bundles(self, work: Work, rec=None) -> tuple:
-        """(b, h, bnd, law, work, clk, rec) for a call, with the kernels' addresses filled in."""
+        """(b, h, bnd, work, clk, law, rec) for a call, with the kernels' addresses filled in."""
         if self._lists.nbr is not self.history.nbr:  # the history was replaced (grown, remapped)
             self._lists_now()
         bnd = Boundary(*(getattr(self.walls, f) for f in WALL_FIELDS), self._box)
         rec = self._no_records if rec is None else rec
-        out = (self._bodies(), self._lists, bnd, self._law, work, self._clock, rec)
+        out = (self._bodies(), self._lists, bnd, work, self._clock, self._law, rec)
         table = _PARALLEL if work.bounds.shape[0] > 2 else _SERIAL
         work.kern[:] = table.addresses(out)
         return out
@@ -524,7 +530,7 @@ class Engine:
         while True:
             work = self._work if self._threads == 1 else self._serial_work()
             work.count[:] = 0
-            done = run_serial(nsteps, *self._bundles(work, rec))
+            done = run_serial(nsteps, by_reference(self._bundles(work, rec)))
             st = int(self._ctr[0]["status"])
             if st == SLOT_OVERFLOW:
                 self._grow(slots=int(self._ctr[0]["need_slots"]) + 4)
@@ -710,7 +716,7 @@ class Engine:
         while left > 0:
             if self._threads > 1:
                 numba.set_num_threads(min(self._threads, numba.config.NUMBA_NUM_THREADS))
-                done = run_parallel(left, *self._bundles(self._work))
+                done = run_parallel(left, by_reference(self._bundles(self._work)))
             else:
                 done = self._serial(left)[0]
             left -= done

@@ -286,7 +286,7 @@ def test_one_pair_sweep_and_one_wall_sweep_apply_the_contact_model():
     assert _callers("rolling_moment") == {"core/contacts.py:contact_force"}
     # the loops reach the sweeps by address only (simshear.core.dispatch): nothing calls them by name;
     # calls by address are made by the loops and the two rebuilds (their shared rows and end)
-    assert not (_callers("pair_sweep") | _callers("wall_sweep"))
+    assert not (_callers("pair_sweep") | _callers("wall_sweep") | _callers("chunk"))
     assert not (_callers("build_rows") | _callers("finish_rebuild") | _callers("defer_rows"))
     assert {c.split(":")[0] for c in _callers("call")} == {"core/loop.py", "core/neighbors.py"}
     assert {c for c in _callers("call") if c.startswith("core/neighbors.py")} == {

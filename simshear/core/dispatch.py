@@ -12,6 +12,14 @@ The types must match: `Kernels.addresses` compiles each kernel for the `numba.ty
 bundles the loop is called with and returns their addresses; the loop casts literal arguments to their
 plain types before the call, as numba would. A kernel returns an int64 (a status, 0 for none); it never
 raises (error_model "numpy", no exceptions in the core), and an error status would be propagated.
+
+The bundles by reference (`Ref`, `by_reference`, `bundle`): a call that passes the bundles by value
+passes their ~70 arrays, each a struct of 7 to 9 words, and numba compiles code for each at both ends.
+Where that is dear, a call passes one pointer instead: to an int64 array that holds the arrays' structs
+as numba lays them out in memory, made once in Python for the same arrays; the kernel loads the bundles
+it needs from it (`bundle(ref, WORK)`). Python calls the loops so (their CPython wrapper would otherwise
+unbox every array: 0.4 s of compile), the parallel loop's region passes it to its threads (1.4 s of
+compile with the bundles, 0.2 s with one pointer), and the chunk and the sweeps take it.
 """
 
 from __future__ import annotations
@@ -20,15 +28,18 @@ import gc
 from contextlib import contextmanager
 
 import numpy as np
+from llvmlite import ir
 from numba import typeof, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.core.datamodel import models
+from numba.core.ir_utils import _add_alias, alias_func_extensions
+from numba.extending import NativeValue, intrinsic, register_model, typeof_impl, unbox
 
 #: slots of `work.kern` (the kernel each loop calls; see `simshear.core.loop`): the sweeps, the step's
 #: close, the list rebuild, the parallel step's deferred rows, and the rebuild's two heavy parts (its
 #: rows and its wall candidates with the copy back), which the serial and the parallel rebuild share
-K_WALL, K_PAIR, K_CLOSE, K_REBUILD, K_DEFER, K_ROWS, K_FINISH = range(7)
-NKERN = 7
+K_WALL, K_PAIR, K_CLOSE, K_REBUILD, K_DEFER, K_ROWS, K_FINISH, K_CHUNK = range(8)
+NKERN = 8
 
 
 @intrinsic
@@ -67,6 +78,159 @@ def address(kernel, args: tuple) -> int:
     return int(cres.library.get_pointer_to_function(cres.fndesc.mangled_name))
 
 
+# --------------------------------------------------------------------------------------------------
+# The bundles by reference: one pointer in place of their ~70 arrays
+
+
+class BundleRef(types.Type):
+    """numba's type of a `Ref`: the bundles (a tuple of named tuples of arrays, `bundles` their numba type)
+    passed as one pointer to their array structs in memory. What it saves, measured on the 2-core
+    machine: a jitted function that Python calls with the six bundles and the records compiles a CPython
+    wrapper unboxing each of their 72 arrays (0.4 s of the step loop's compile), and a parallel region
+    that uses them passes every array to its threads (1.4 s to compile, against 0.2 s for one pointer)."""
+
+    def __init__(self, bundles: types.BaseTuple):
+        self.bundles = bundles
+        super().__init__(name=f"BundleRef({bundles})")
+
+
+@register_model(BundleRef)
+class _RefModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, ir.IntType(8).as_pointer())
+
+
+class Ref:
+    """The bundles `bundles` by reference (`by_reference`): `words`, an int64 array holding each of their
+    arrays as numba lays an array out in memory (meminfo, parent, size, itemsize, data pointer, shape,
+    strides; the first two null, as nothing is reference-counted in the core), bundle after bundle, and
+    `address` its data pointer. It keeps the arrays alive; `bundle` reads them back inside a kernel."""
+
+    __slots__ = ("bundles", "words", "address", "numba_type")
+
+    def __init__(self, bundles: tuple):
+        self.bundles = bundles
+        self.words = np.concatenate([_words(b) for b in bundles])
+        self.address = self.words.ctypes.data
+        key = tuple(_type_key(x) for x in bundles)
+        t = _REF_TYPES.get(key)
+        if t is None:  # numba.typeof of the bundles costs ~2 ms; the key, ~50x less (`_type_key`)
+            t = _REF_TYPES[key] = BundleRef(typeof(bundles))
+        self.numba_type = t
+
+
+def _words(bundle) -> np.ndarray:
+    """One bundle's part of a `Ref`'s words, made once for the same arrays (the contact evaluation's new
+    records are then the only part made again: ~15 us)."""
+    key = tuple(id(a) for a in bundle)
+    hit = _WORDS.get(key)
+    if hit is not None:
+        return hit[1]
+    words = []
+    for a in bundle:
+        if not isinstance(a, np.ndarray):
+            raise TypeError(f"a bundle by reference holds arrays only, not {type(a).__name__}")
+        words += (0, 0, a.size, a.itemsize, a.ctypes.data, *a.shape, *a.strides)
+    out = np.array(words, dtype=np.int64)
+    if len(_WORDS) >= 64:
+        del _WORDS[next(iter(_WORDS))]
+    _WORDS[key] = (bundle, out)  # the bundle kept alive with its words: an id is not reused while here
+    return out
+
+
+_WORDS: dict[tuple, tuple] = {}
+
+#: the numba type of a Ref by the `_type_key`s of its bundles
+_REF_TYPES: dict[tuple, BundleRef] = {}
+
+
+@typeof_impl.register(Ref)
+def _typeof_ref(val, c):  # noqa: ARG001
+    return val.numba_type
+
+
+@unbox(BundleRef)
+def _unbox_ref(typ, obj, c):  # noqa: ARG001
+    addr = c.pyapi.object_getattr_string(obj, "address")
+    ptr = c.pyapi.long_as_voidptr(addr)
+    c.pyapi.decref(addr)
+    return NativeValue(ptr, is_error=c.pyapi.c_api_error())
+
+
+#: the place of each bundle in a `Ref` (the order the Engine makes them in: b, h, bnd, work, clk, law, rec);
+#: the first NSTATE, the state, do not depend on the contact law (`state`)
+BODIES, LISTS, BOUNDARY, WORK, CLOCK, LAW, RECORDS = range(7)
+NSTATE = 5
+
+
+@intrinsic
+def bundle(typingctx, ref, k):  # noqa: ARG001 (numba's intrinsic signature)
+    """bundle(ref, k) -> bundle k (a constant: BODIES ... RECORDS) of the `Ref` ref, each array loaded from
+    its place in the words. One bundle per call, one per line in a kernel: numba's dead-code elimination
+    keeps a write into an array only if it knows the array may be the caller's (an argument, or reached
+    from one by attribute or index), which `_alias` tells it of this call's result; unpacking the result
+    of one call into several names (`a, b = ...`) would hide that again (numba issue class: its alias
+    analysis does not follow a tuple's unpacking, and the writes of a kernel's last lines were dropped)."""
+    if not isinstance(ref, BundleRef) or not isinstance(k, types.IntegerLiteral):
+        return None
+    at = k.literal_value
+    bt = ref.bundles.types[at]
+
+    def codegen(context, builder, signature, args):  # noqa: ARG001
+        base = builder.bitcast(args[0], context.get_data_type(ref.bundles).as_pointer())
+        arrays = [
+            context.data_model_manager[t].load_from_data_pointer(
+                builder, cgutils.gep_inbounds(builder, base, 0, at, j)
+            )
+            for j, t in enumerate(bt.types)
+        ]
+        return context.make_tuple(builder, bt, arrays)
+
+    return bt(ref, k), codegen
+
+
+@intrinsic
+def state(typingctx, ref):  # noqa: ARG001 (numba's intrinsic signature)
+    """state(ref) -> the `Ref` of the first NSTATE bundles of ref (b, h, bnd, work, clk), the same pointer:
+    for the kernels that do not evaluate contacts (the rebuild, the step's close), which so compile once
+    for every contact law."""
+    if not isinstance(ref, BundleRef):
+        return None
+    out = BundleRef(types.Tuple(ref.bundles.types[:NSTATE]))
+
+    def codegen(context, builder, signature, args):  # noqa: ARG001
+        return args[0]
+
+    return out(ref), codegen
+
+
+def _alias(lhs, args, alias_map, arg_aliases):
+    """numba's alias analysis of `bundle(ref, k)`: the bundle is reached from the argument ref."""
+    _add_alias(lhs, args[0].name, alias_map, arg_aliases)
+
+
+alias_func_extensions[("bundle", __name__)] = _alias
+alias_func_extensions[("state", __name__)] = _alias
+
+
+#: the last few `Ref`s made, by the identity of their arrays (a Ref keeps its arrays alive, so an identity
+#: is never reused while its entry is here)
+_REFS: dict[tuple, Ref] = {}
+_REFS_KEPT = 8
+
+
+def by_reference(bundles: tuple) -> Ref:
+    """The `Ref` of these bundles: made once for the same arrays (about 0.1 ms for the step loop's 72), then
+    found by their identity (a few microseconds)."""
+    key = tuple(id(a) for bundle in bundles for a in bundle)
+    r = _REFS.get(key)
+    if r is None:
+        if len(_REFS) >= _REFS_KEPT:
+            del _REFS[next(iter(_REFS))]
+        r = _REFS[key] = Ref(bundles)
+    return r
+
+
 @contextmanager
 def gc_paused():
     """Python's cyclic garbage collector off while numba compiles: a compile makes about a million
@@ -93,7 +257,7 @@ class Kernels:
         self._seen: dict[tuple, np.ndarray] = {}
 
     def addresses(self, bundles: tuple) -> np.ndarray:
-        """(NKERN,) int64 addresses for the bundles (b, h, bnd, law, work, clk)."""
+        """(NKERN,) int64 addresses for the bundles (b, h, bnd, work, clk, law, rec)."""
         key = tuple(_type_key(x) for x in bundles)
         out = self._seen.get(key)
         if out is None:

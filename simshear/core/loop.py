@@ -27,7 +27,10 @@ for bit). Chunk 0 continues the energy accumulators, so the serial loop adds eve
 plain loop over walls then rows.
 
 The loops call their kernels by address (`simshear.core.dispatch`: each kernel is compiled once, not
-again inside every caller) with the six bundles of `simshear.core.layout`.
+again inside every caller) with the bundles of `simshear.core.layout`: by reference (one pointer,
+`dispatch.Ref`) from Python to the loops and from the loops to the chunk and its sweeps, by value to the
+rebuild and the step's close (which take the numerics in place of the law, so that they compile once for
+every contact model).
 """
 
 from __future__ import annotations
@@ -38,7 +41,24 @@ import numpy as np
 from numba import njit, prange
 
 from simshear.core import GHOST_GROW, NONFINITE
-from simshear.core.dispatch import K_CLOSE, K_DEFER, K_PAIR, K_REBUILD, K_WALL, call
+from simshear.core.dispatch import (
+    BODIES,
+    BOUNDARY,
+    CLOCK,
+    K_CHUNK,
+    K_CLOSE,
+    K_DEFER,
+    K_PAIR,
+    K_REBUILD,
+    K_WALL,
+    LAW,
+    LISTS,
+    RECORDS,
+    WORK,
+    bundle,
+    call,
+    state,
+)
 from simshear.core.flags import JIT, JIT_HELPER, JIT_INLINE, JIT_LOOP, JIT_LOOP_PAR, JIT_STEP
 from simshear.core.layout import (
     NTALLY,
@@ -92,11 +112,16 @@ def _wall_chunks(wc_p, nwc, bounds, cb):
     cb[nch] = nwc
 
 
-@njit(**JIT_HELPER)
-def _chunk(c, b, h, bnd, law, work, clk, rec):
-    """Chunk c of a step (or of the contact evaluation): its tally started (chunk 0 continues the energy
-    budget, so the serial loop adds in the order of a plain loop), its wall contacts, then its rows of the
-    pair sweep; the status into work.flags[c]."""
+@njit(**JIT_STEP)
+def chunk(c, ref):
+    """Chunk c of a step (or of the contact evaluation) over the bundles `ref` points to (`dispatch.Ref`):
+    its tally started (chunk 0 continues the energy budget, so the serial loop adds in the order of a plain
+    loop), its wall contacts, then its rows of the pair sweep; the status into work.flags[c]. A kernel
+    (slot K_CHUNK) that both loops call by address: the parallel region passes its threads one pointer,
+    not the bundles' arrays, and the sweeps get the same pointer. Returns 0."""
+    bnd = bundle(ref, BOUNDARY)
+    work = bundle(ref, WORK)
+    clk = bundle(ref, CLOCK)
     t = work.tally
     for q in range(NTALLY):
         t[c, q] = 0.0
@@ -109,16 +134,21 @@ def _chunk(c, b, h, bnd, law, work, clk, rec):
         t[0, T_ROLLING] = en.rolling
     st = 0
     if bnd.p0.shape[0] > 0:
-        st = call(work.kern[K_WALL], c, b, h, bnd, law, work, rec)
-    st2 = call(work.kern[K_PAIR], c, b, h, bnd, law, work, rec)
+        st = call(work.kern[K_WALL], c, ref)
+    st2 = call(work.kern[K_PAIR], c, ref)
     work.flags[c] = st2 if st2 != 0 else st
+    return np.int64(0)
 
 
 @njit(**JIT_STEP)
-def defer_rows(b, h, bnd, prm, work, clk):
-    """The parallel step between its chunks and `close_step`: the ghost forces added to the rows they
+def defer_rows(sref, prm):
+    """The parallel step between its chunks and `close_step`, over the state `sref` (`dispatch.state`): the ghost forces added to the rows they
     act on, then the rows that received them (each chunk's first rows that an earlier chunk reaches)
     advanced, their energy terms and displacement in the chunk's T_DEF_* tally columns. Returns 0."""
+    b = bundle(sref, BODIES)
+    h = bundle(sref, LISTS)
+    bnd = bundle(sref, BOUNDARY)
+    work = bundle(sref, WORK)
     bounds, dfirst, gwin, ghost, tally = work.bounds, work.dfirst, work.gwin, work.ghost, work.tally
     acc = b.acc
     nchunk = bounds.shape[0] - 1
@@ -140,11 +170,16 @@ def defer_rows(b, h, bnd, prm, work, clk):
 
 
 @njit(**JIT_STEP)
-def close_step(b, h, bnd, prm, work, clk):
-    """After the chunks of a step (and, in the parallel step, `defer_rows`): add up the wall records and
+def close_step(sref, prm):
+    """After the chunks of a step (over the state `sref`, `dispatch.state`) (and, in the parallel step, `defer_rows`): add up the wall records and
     the tallies, book the energy terms, move the walls (or the periodic cell), advance the clock and flag
     a rebuild if a particle (or a particle and a wall, or a pair through the periodic boundary) moved too
     far since the last build; prm: the numerics (as `neighbors.rebuild`). Returns the step's status."""
+    b = bundle(sref, BODIES)
+    h = bundle(sref, LISTS)
+    bnd = bundle(sref, BOUNDARY)
+    work = bundle(sref, WORK)
+    clk = bundle(sref, CLOCK)
     p = prm[0]
     w = bnd
     bounds, dfirst, tally, flags = work.bounds, work.dfirst, work.tally, work.flags
@@ -209,8 +244,10 @@ def _wall_max(wdisp):
 
 
 @njit(**JIT_LOOP)
-def run_serial(nsteps, b, h, bnd, law, work, clk, rec):
-    """Serial step loop, the one-chunk case (work sized for one chunk). Three uses, one compiled loop:
+def run_serial(nsteps, ref):
+    """Serial step loop, the one-chunk case (work sized for one chunk), over the bundles (b, h, bnd, law,
+    work, clk, rec) that `ref` points to (`dispatch.by_reference`: Python passes one pointer, not the
+    bundles' 72 arrays). Three uses, one compiled loop:
 
     - nsteps > 0, rec empty: `nsteps` steps;
     - nsteps = 0, rec empty: only the pending list rebuild, if one is flagged;
@@ -219,22 +256,27 @@ def run_serial(nsteps, b, h, bnd, law, work, clk, rec):
       elastic energy in work.tally[0, T_ELASTIC].
 
     Returns the number of steps done; the status is left in clk.ctr[0].status."""
+    h = bundle(ref, LISTS)
+    law = bundle(ref, LAW)
+    work = bundle(ref, WORK)
+    clk = bundle(ref, CLOCK)
+    rec = bundle(ref, RECORDS)
     record = rec.i.shape[0] > 0
     kern = work.kern
     done = 0
     status = 0
     for _ in range(max(nsteps, 1)):
         if clk.ctr[0].rebuild != 0:
-            status = call(kern[K_REBUILD], b, h, bnd, law.prm, work, clk)
+            status = call(kern[K_REBUILD], state(ref), law.prm)
             if status != 0:
                 break
             work.cb[1] = h.wc_n[0]
         if nsteps == 0 and not record:
             break
-        _chunk(np.int64(0), b, h, bnd, law, work, clk, rec)
+        call(kern[K_CHUNK], np.int64(0), ref)
         if record:
             break
-        status = call(kern[K_CLOSE], b, h, bnd, law.prm, work, clk)
+        status = call(kern[K_CLOSE], state(ref), law.prm)
         done += 1
         if status != 0:
             break
@@ -243,11 +285,15 @@ def run_serial(nsteps, b, h, bnd, law, work, clk, rec):
 
 
 @njit(**JIT_LOOP_PAR)
-def run_parallel(nsteps, b, h, bnd, law, work, clk, rec):
-    """Parallel step loop over the chunks of `work` (arguments as `run_serial`, rec empty); the same results as
-    `run_serial` up to the order of force summation. Returns the number of steps done; the status is
+def run_parallel(nsteps, ref):
+    """Parallel step loop over the chunks of `work` (the bundles of `ref` as in `run_serial`, rec empty);
+    the same results as `run_serial` up to the order of force summation. Returns the number of steps done; the status is
     left in clk.ctr[0].status (GHOST_GROW: the lists were rebuilt and the ghost windows outgrew
     work.ghost; the Engine sizes the buffer again and calls again)."""
+    h = bundle(ref, LISTS)
+    law = bundle(ref, LAW)
+    work = bundle(ref, WORK)
+    clk = bundle(ref, CLOCK)
     kern = work.kern
     bounds, gwin, dfirst, cb = work.bounds, work.gwin, work.dfirst, work.cb
     nchunk = bounds.shape[0] - 1
@@ -259,7 +305,7 @@ def run_parallel(nsteps, b, h, bnd, law, work, clk, rec):
     _wall_chunks(h.wc_p, h.wc_n[0], bounds, cb)
     for _ in range(nsteps):
         if clk.ctr[0].rebuild != 0:
-            status = call(kern[K_REBUILD], b, h, bnd, law.prm, work, clk)
+            status = call(kern[K_REBUILD], state(ref), law.prm)
             if status != 0:
                 break
             if ghost_windows(h.nbr, h.cnt, bounds, gwin, dfirst) > work.ghost.shape[1]:
@@ -272,12 +318,12 @@ def run_parallel(nsteps, b, h, bnd, law, work, clk, rec):
                 break
             _wall_chunks(h.wc_p, h.wc_n[0], bounds, cb)
         for c in prange(nchunk):
-            # int64 as in the serial loop, so that both loops share one compiled chunk (with the literal 0
-            # and prange's index, typed int64 before the parfor pass and uint64 in it, numba compiled
-            # three, about 0.5 s each)
-            _chunk(np.int64(c), b, h, bnd, law, work, clk, rec)
-        call(kern[K_DEFER], b, h, bnd, law.prm, work, clk)
-        status = call(kern[K_CLOSE], b, h, bnd, law.prm, work, clk)
+            # the bundles by reference (one pointer to the threads, not 72 arrays), c as int64 as in the
+            # serial loop, so that both loops share one compiled chunk (with the literal 0 and prange's
+            # index, typed int64 before the parfor pass and uint64 in it, numba compiled three)
+            call(kern[K_CHUNK], np.int64(c), ref)
+        call(kern[K_DEFER], state(ref), law.prm)
+        status = call(kern[K_CLOSE], state(ref), law.prm)
         done += 1
         if status != 0:
             break

@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit, prange
 
 from simshear.core import CELL_TOO_SMALL, OUT_OF_BOUNDS, SLOT_OVERFLOW, WALL_OVERFLOW
-from simshear.core.dispatch import K_FINISH, K_ROWS, call
+from simshear.core.dispatch import BODIES, BOUNDARY, CLOCK, K_FINISH, K_ROWS, LISTS, WORK, bundle, call
 from simshear.core.flags import JIT_HELPER, JIT_INLINE, JIT_STEP, JIT_STEP_PAR
 from simshear.core.periodic import is_periodic, min_image, wrap_for_build
 from simshear.core.walls import nearest_point
@@ -116,12 +116,15 @@ def _fill_grid(pos, n, frame, nx, ny, buf):
 
 
 @njit(**JIT_STEP)
-def build_rows(i0, i1, b, h, grid, cell, skin):
-    """Half Verlet rows i0..i1-1 of the scratch lists of h (`Lists`), each partner's history row carried
+def build_rows(i0, i1, sref, grid, skin):
+    """Half Verlet rows i0..i1-1 of the scratch lists of h (`Lists`) of the state `sref` (`dispatch.state`), each partner's history row carried
     over from the old rows, over the `cell_grid` result `grid` (skin m); in a periodic cell the partners
     are found through the cell's images (the rows of cells across the top and bottom shifted by the
     offset). Returns the largest number of partners any of these rows needed (> slots means overflow).
     A kernel (slot K_ROWS) that the serial and the parallel rebuild call by address."""
+    b = bundle(sref, BODIES)
+    h = bundle(sref, LISTS)
+    cell = bundle(sref, BOUNDARY).cell
     pos, rad = b.pos, b.rad
     xmin, ymin, hx, hy, nx, ny, start, items = grid
     per = is_periodic(cell)
@@ -266,47 +269,58 @@ GRID_PROTO = (0.0, 0.0, 1.0, 1.0, 1, 1, np.zeros(2, dtype=np.int64), np.zeros(0,
 
 
 @njit(**JIT_STEP)
-def rebuild(b, h, bnd, prm, work, clk):
+def rebuild(sref, prm):
     """The pending list rebuild (serial): both lists of h rebuilt into its scratch lists and copied
     back if nothing overflowed (the old lists are untouched on overflow, or in a periodic cell too small
     for its neighbour cells), then booked in clk (`finish_rebuild`); prm: the numerics (`layout.Law`'s
     prm, not the law: the rebuild compiles once for every contact model). Returns the status."""
+    b = bundle(sref, BODIES)
+    bnd = bundle(sref, BOUNDARY)
+    work = bundle(sref, WORK)
+    clk = bundle(sref, CLOCK)
     grid = _start(b, bnd, prm, clk, work.grid)
     if is_periodic(bnd.cell) and (grid[4] < 3 or grid[5] < 3):
         return CELL_TOO_SMALL
     kern = work.kern
-    need = call(kern[K_ROWS], 0, b.pos.shape[0], b, h, grid, bnd.cell, prm[0].skin)
-    return call(kern[K_FINISH], b, h, bnd, prm, clk, need)
+    need = call(kern[K_ROWS], 0, b.pos.shape[0], sref, grid, prm[0].skin)
+    return call(kern[K_FINISH], sref, prm, need)
 
 
 @njit(**JIT_STEP_PAR)
-def rebuild_par(b, h, bnd, prm, work, clk):
+def rebuild_par(sref, prm):
     """As `rebuild`, the rows built in parallel chunks (each chunk writes only its own rows)."""
+    b = bundle(sref, BODIES)
+    bnd = bundle(sref, BOUNDARY)
+    work = bundle(sref, WORK)
+    clk = bundle(sref, CLOCK)
     grid = _start(b, bnd, prm, clk, work.grid)
     if is_periodic(bnd.cell) and (grid[4] < 3 or grid[5] < 3):
         return CELL_TOO_SMALL
     n = b.pos.shape[0]
-    cell = bnd.cell
     skin = prm[0].skin
     needs = work.needs
     kern = work.kern
     nchunk = needs.shape[0]
     for c in prange(nchunk):
-        needs[c] = call(kern[K_ROWS], (n * c) // nchunk, (n * (c + 1)) // nchunk, b, h, grid, cell, skin)
+        needs[c] = call(kern[K_ROWS], (n * c) // nchunk, (n * (c + 1)) // nchunk, sref, grid, skin)
     need = 0
     for c in range(nchunk):
         need = max(need, needs[c])
-    return call(kern[K_FINISH], b, h, bnd, prm, clk, need)
+    return call(kern[K_FINISH], sref, prm, need)
 
 
 @njit(**JIT_STEP)
-def finish_rebuild(b, h, bnd, prm, clk, need):
+def finish_rebuild(sref, prm, need):
     """A rebuild's end (slot K_FINISH), given the rows' largest need of slots: the wall candidates, the
     scratch lists copied into h unless something overflowed, and the rebuild booked in clk. Returns the
     status: 0 if the lists are valid and every particle is inside the bounding box, else the status to
     stop with (on overflow the Engine grows the lists from clk's need_slots and need_wall_capacity).
     One function rather than a chain of helpers: numba compiles, optimizes and emits each jitted
     function on its own and again inside its caller."""
+    b = bundle(sref, BODIES)
+    h = bundle(sref, LISTS)
+    bnd = bundle(sref, BOUNDARY)
+    clk = bundle(sref, CLOCK)
     k = clk.ctr[0]
     if need > h.nbr.shape[1]:
         k.need_slots = need

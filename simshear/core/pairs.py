@@ -27,6 +27,7 @@ from numba import njit
 
 from simshear.core import OVERLAP
 from simshear.core.contacts import elastic_energy, has_dashpot, law_row, pair_contact
+from simshear.core.dispatch import BODIES, BOUNDARY, LAW, LISTS, RECORDS, WORK, bundle
 from simshear.core.flags import JIT_HELPER, JIT_INLINE, JIT_STEP
 from simshear.core.integrate import advance_one
 from simshear.core.layout import (
@@ -51,7 +52,7 @@ from simshear.core.periodic import is_periodic, min_image, streaming_line
 
 
 @njit(**JIT_STEP)
-def pair_sweep(c, b, h, bnd, law, work, rec):
+def pair_sweep(c, ref):
     """Rows bounds[c]..bounds[c+1]-1 (`work`) of the lists h (`layout.Lists`) over the particles b
     (`Bodies`), with the pairs' row of the contact model and the numerics of `law` and the periodic cell
     of `bnd` (if it has one: the cell's dtype is a compile-time variant, `periodic.is_periodic`). The
@@ -59,6 +60,12 @@ def pair_sweep(c, b, h, bnd, law, work, rec):
     since the build (inf on a non-finite position) goes there too; in record mode the contacts go to
     rec rows count[0].. (after the wall contacts), their number to count[1] and their elastic
     energy to the tally. Returns the status (0, or OVERLAP)."""
+    b = bundle(ref, BODIES)
+    h = bundle(ref, LISTS)
+    bnd = bundle(ref, BOUNDARY)
+    law = bundle(ref, LAW)
+    work = bundle(ref, WORK)
+    rec = bundle(ref, RECORDS)
     record = rec.i.shape[0] > 0
     tally = work.tally
     ghost = work.ghost

@@ -24,6 +24,7 @@ from numba import njit
 
 from simshear.core import OVERLAP
 from simshear.core.contacts import Kin, contact_force, dashpot_weight, elastic_energy, has_dashpot, law_row
+from simshear.core.dispatch import BODIES, BOUNDARY, LAW, LISTS, RECORDS, WORK, bundle
 from simshear.core.flags import JIT_HELPER, JIT_INLINE, JIT_STEP
 from simshear.core.layout import T_DASHPOT, T_ELASTIC, T_FRICTION, T_ROLLING
 from simshear.core.model import empty_history, load_history, rolling_active, store_history
@@ -79,7 +80,7 @@ def zero_wall_records(wforce, wmoment, wncont):
 
 
 @njit(**JIT_STEP)
-def wall_sweep(c, b, h, bnd, law, work, rec):
+def wall_sweep(c, ref):
     """THE particle-wall sweep: the wall candidates cb[c]..cb[c+1]-1 (`work`) of the lists h (`Lists`),
     the candidates of chunk c's particles, against the walls of bnd, particles b (`Bodies`), with the
     walls' row of the contact model of `law`.
@@ -91,6 +92,12 @@ def wall_sweep(c, b, h, bnd, law, work, rec):
     number to work.count[0] and their elastic energy to the tally. With rolling resistance the disk gets
     the rolling moment M_r of its spring (R* = r_i, the relative spin omega_i - omega_wall) and the wall
     records -M_r. Returns the status (0, or OVERLAP)."""
+    b = bundle(ref, BODIES)
+    h = bundle(ref, LISTS)
+    bnd = bundle(ref, BOUNDARY)
+    law = bundle(ref, LAW)
+    work = bundle(ref, WORK)
+    rec = bundle(ref, RECORDS)
     record = rec.i.shape[0] > 0
     w = bnd
     wforce, wmoment, wncont = work.wrec_f[c], work.wrec_m[c], work.wrec_n[c]
