@@ -12,7 +12,15 @@ The Python API (`simshear.api`), for notebooks and scripts:
 The names are loaded on first use, so that `import simshear` (and the command line) stays fast.
 """
 
+import os as _os
+
 __version__ = "0.1.0"
+
+# numba formats an error message, with colours, for every typing attempt that fails, tens of thousands
+# while the core compiles (its operators are tried template by template), and simshear shows none of
+# them: without the colouring a cold compile takes 1.9% fewer instructions (callgrind, the serial
+# variant). Set before anything imports numba; a user's own setting is kept.
+_os.environ.setdefault("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "1")
 
 __all__ = [
     "Analysis",

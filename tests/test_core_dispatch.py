@@ -49,7 +49,7 @@ def _read(ref):
 
 def test_a_kernel_reads_the_arrays_through_the_reference():
     bs = _bundles()
-    b, h, law = bs[BODIES], bs[LISTS], bs[LAW]
+    b, h = bs[BODIES], bs[LISTS]
     got = _read(Ref(bs))
     want = (
         b.pos[3, 1], b.rad[4], 3, h[0][2, 1], h[0].strides[0], h[1][4, 1], h[1].strides[1], 0, 2, 3, 2,
