@@ -4,6 +4,7 @@ is the caller's), and the same arrays give the same Ref."""
 
 from __future__ import annotations
 
+import weakref
 from collections import namedtuple
 
 import numpy as np
@@ -75,14 +76,20 @@ def test_the_kernels_writes_through_the_reference_land():
     assert e.step == 100
 
 
-def test_the_same_arrays_give_the_same_reference():
+def test_the_same_arrays_give_the_same_words_and_the_cache_keeps_no_array_alive():
     bs = _bundles()
     r = by_reference(bs)
     again = tuple(type(x)(*x) if hasattr(x, "_fields") else tuple(x) for x in bs)  # new tuples, same arrays
-    assert by_reference(again) is r
-    b = bs[0]._replace(acc=np.zeros((5, 3)))  # an array replaced: another reference, to the new array
+    assert by_reference(again).words is r.words
+    b = bs[0]._replace(acc=np.zeros((5, 3)))  # an array replaced: other words, with the new array
     r2 = by_reference((b, *bs[1:]))
-    assert r2 is not r and r2.words[r2.words == b.acc.ctypes.data].size == 1
+    assert r2.words is not r.words and np.count_nonzero(r2.words == b.acc.ctypes.data) == 1
+    # records of a contact evaluation, made for one call: freed when the call's Ref is
+    rec = records(1000)
+    probe = weakref.ref(rec.fn)
+    r3 = by_reference((*bs[:RECORDS], rec))
+    del r3, rec
+    assert probe() is None
 
 
 def test_a_reference_holds_arrays_only():

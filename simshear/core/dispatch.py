@@ -25,6 +25,7 @@ compile with the bundles, 0.2 s with one pointer), and the chunk and the sweeps 
 from __future__ import annotations
 
 import gc
+import weakref
 from contextlib import contextmanager
 
 import numpy as np
@@ -104,41 +105,62 @@ class Ref:
     """The bundles `bundles` by reference (`by_reference`): `words`, an int64 array holding each of their
     arrays as numba lays an array out in memory (meminfo, parent, size, itemsize, data pointer, shape,
     strides; the first two null, as nothing is reference-counted in the core), bundle after bundle, and
-    `address` its data pointer. It keeps the arrays alive; `bundle` reads them back inside a kernel."""
+    `address` its data pointer. It keeps the arrays alive while it is held (a call holds it);
+    `bundle` reads them back inside a kernel."""
 
     __slots__ = ("bundles", "words", "address", "numba_type")
 
-    def __init__(self, bundles: tuple):
+    def __init__(self, bundles: tuple, words: np.ndarray | None = None, numba_type: BundleRef | None = None):
         self.bundles = bundles
-        self.words = np.concatenate([_words(b) for b in bundles])
+        self.words = np.concatenate([_words(b) for b in bundles]) if words is None else words
         self.address = self.words.ctypes.data
-        key = tuple(_type_key(x) for x in bundles)
-        t = _REF_TYPES.get(key)
-        if t is None:  # numba.typeof of the bundles costs ~2 ms; the key, ~50x less (`_type_key`)
-            t = _REF_TYPES[key] = BundleRef(typeof(bundles))
-        self.numba_type = t
+        if numba_type is None:
+            key = tuple(_type_key(x) for x in bundles)
+            numba_type = _REF_TYPES.get(key)
+            if numba_type is None:  # numba.typeof of the bundles costs ~2 ms; the key ~50x less (`_type_key`)
+                numba_type = _REF_TYPES[key] = BundleRef(typeof(bundles))
+        self.numba_type = numba_type
+
+
+class _Seen:
+    """What was made for some arrays, found again by their identity while they live: the arrays are held
+    weakly (an id is valid only while its array lives; the cache must not keep, say, the contact
+    evaluation's records of a large system alive), at most `size` entries, the oldest dropped."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._d: dict[tuple, tuple] = {}
+
+    def get(self, arrays: list):
+        hit = self._d.get(tuple(map(id, arrays)))
+        if hit is None or not all(w() is a for w, a in zip(hit[0], arrays, strict=True)):
+            return None
+        return hit[1]
+
+    def put(self, arrays: list, value) -> None:
+        if len(self._d) >= self.size:
+            del self._d[next(iter(self._d))]
+        self._d[tuple(map(id, arrays))] = ([weakref.ref(a) for a in arrays], value)
 
 
 def _words(bundle) -> np.ndarray:
     """One bundle's part of a `Ref`'s words, made once for the same arrays (the contact evaluation's new
     records are then the only part made again: ~15 us)."""
-    key = tuple(id(a) for a in bundle)
-    hit = _WORDS.get(key)
-    if hit is not None:
-        return hit[1]
+    arrays = list(bundle)
+    out = _WORDS.get(arrays)
+    if out is not None:
+        return out
     words = []
-    for a in bundle:
+    for a in arrays:
         if not isinstance(a, np.ndarray):
             raise TypeError(f"a bundle by reference holds arrays only, not {type(a).__name__}")
         words += (0, 0, a.size, a.itemsize, a.ctypes.data, *a.shape, *a.strides)
     out = np.array(words, dtype=np.int64)
-    if len(_WORDS) >= 64:
-        del _WORDS[next(iter(_WORDS))]
-    _WORDS[key] = (bundle, out)  # the bundle kept alive with its words: an id is not reused while here
+    _WORDS.put(arrays, out)
     return out
 
 
-_WORDS: dict[tuple, tuple] = {}
+_WORDS = _Seen(64)
 
 #: the numba type of a Ref by the `_type_key`s of its bundles
 _REF_TYPES: dict[tuple, BundleRef] = {}
@@ -213,21 +235,19 @@ alias_func_extensions[("bundle", __name__)] = _alias
 alias_func_extensions[("state", __name__)] = _alias
 
 
-#: the last few `Ref`s made, by the identity of their arrays (a Ref keeps its arrays alive, so an identity
-#: is never reused while its entry is here)
-_REFS: dict[tuple, Ref] = {}
-_REFS_KEPT = 8
+#: the words and type of the last few `Ref`s made, by the identity of their arrays
+_REFS = _Seen(8)
 
 
 def by_reference(bundles: tuple) -> Ref:
-    """The `Ref` of these bundles: made once for the same arrays (about 0.1 ms for the step loop's 72), then
-    found by their identity (a few microseconds)."""
-    key = tuple(id(a) for bundle in bundles for a in bundle)
-    r = _REFS.get(key)
-    if r is None:
-        if len(_REFS) >= _REFS_KEPT:
-            del _REFS[next(iter(_REFS))]
-        r = _REFS[key] = Ref(bundles)
+    """The `Ref` of these bundles; its words are made once for the same arrays (about 0.1 ms for the step
+    loop's 72), then found by their identity (a few microseconds)."""
+    arrays = [a for bundle in bundles for a in bundle]
+    hit = _REFS.get(arrays)
+    if hit is not None:
+        return Ref(bundles, *hit)
+    r = Ref(bundles)
+    _REFS.put(arrays, (r.words, r.numba_type))
     return r
 
 
