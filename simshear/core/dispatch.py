@@ -19,7 +19,8 @@ Where that is dear, a call passes one pointer instead: to an int64 array that ho
 as numba lays them out in memory, made once in Python for the same arrays; the kernel loads the bundles
 it needs from it (`bundle(ref, WORK)`). Python calls the loops so (their CPython wrapper would otherwise
 unbox every array: 0.4 s of compile), the parallel loop's region passes it to its threads (1.4 s of
-compile with the bundles, 0.2 s with one pointer), and the chunk and the sweeps take it.
+compile with the bundles, 0.2 s with one pointer), the chunk and the sweeps take it, and the kernels
+that do not evaluate contacts take its state part (`state`: the same pointer, typed without the law).
 """
 
 from __future__ import annotations

@@ -27,10 +27,10 @@ for bit). Chunk 0 continues the energy accumulators, so the serial loop adds eve
 plain loop over walls then rows.
 
 The loops call their kernels by address (`simshear.core.dispatch`: each kernel is compiled once, not
-again inside every caller) with the bundles of `simshear.core.layout`: by reference (one pointer,
-`dispatch.Ref`) from Python to the loops and from the loops to the chunk and its sweeps, by value to the
-rebuild and the step's close (which take the numerics in place of the law, so that they compile once for
-every contact model).
+again inside every caller) with the bundles of `simshear.core.layout` by reference (one pointer,
+`dispatch.Ref`): Python hands it to the loops, the loops to the chunk and its sweeps; the rebuild, the
+deferred rows and the step's close get its state part (`dispatch.state`) and the numerics in place of
+the law, so that they compile once for every contact model.
 """
 
 from __future__ import annotations
@@ -142,9 +142,10 @@ def chunk(c, ref):
 
 @njit(**JIT_STEP)
 def defer_rows(sref, prm):
-    """The parallel step between its chunks and `close_step`, over the state `sref` (`dispatch.state`): the ghost forces added to the rows they
-    act on, then the rows that received them (each chunk's first rows that an earlier chunk reaches)
-    advanced, their energy terms and displacement in the chunk's T_DEF_* tally columns. Returns 0."""
+    """The parallel step between its chunks and `close_step`, over the state `sref` (`dispatch.state`):
+    the ghost forces added to the rows they act on, then the rows that received them (each chunk's first
+    rows that an earlier chunk reaches) advanced, their energy terms and displacement in the chunk's
+    T_DEF_* tally columns. Returns 0."""
     b = bundle(sref, BODIES)
     h = bundle(sref, LISTS)
     bnd = bundle(sref, BOUNDARY)
@@ -171,10 +172,11 @@ def defer_rows(sref, prm):
 
 @njit(**JIT_STEP)
 def close_step(sref, prm):
-    """After the chunks of a step (over the state `sref`, `dispatch.state`) (and, in the parallel step, `defer_rows`): add up the wall records and
-    the tallies, book the energy terms, move the walls (or the periodic cell), advance the clock and flag
-    a rebuild if a particle (or a particle and a wall, or a pair through the periodic boundary) moved too
-    far since the last build; prm: the numerics (as `neighbors.rebuild`). Returns the step's status."""
+    """After the chunks of a step (and, in the parallel step, `defer_rows`), over the state `sref`
+    (`dispatch.state`): add up the wall records and the tallies, book the energy terms, move the walls
+    (or the periodic cell), advance the clock and flag a rebuild if a particle (or a particle and a wall,
+    or a pair through the periodic boundary) moved too far since the last build; prm: the numerics (as
+    `neighbors.rebuild`). Returns the step's status."""
     b = bundle(sref, BODIES)
     h = bundle(sref, LISTS)
     bnd = bundle(sref, BOUNDARY)
@@ -245,8 +247,8 @@ def _wall_max(wdisp):
 
 @njit(**JIT_LOOP)
 def run_serial(nsteps, ref):
-    """Serial step loop, the one-chunk case (work sized for one chunk), over the bundles (b, h, bnd, law,
-    work, clk, rec) that `ref` points to (`dispatch.by_reference`: Python passes one pointer, not the
+    """Serial step loop, the one-chunk case (work sized for one chunk), over the bundles (b, h, bnd, work,
+    clk, law, rec) that `ref` points to (`dispatch.by_reference`: Python passes one pointer, not the
     bundles' 72 arrays). Three uses, one compiled loop:
 
     - nsteps > 0, rec empty: `nsteps` steps;
@@ -287,9 +289,9 @@ def run_serial(nsteps, ref):
 @njit(**JIT_LOOP_PAR)
 def run_parallel(nsteps, ref):
     """Parallel step loop over the chunks of `work` (the bundles of `ref` as in `run_serial`, rec empty);
-    the same results as `run_serial` up to the order of force summation. Returns the number of steps done; the status is
-    left in clk.ctr[0].status (GHOST_GROW: the lists were rebuilt and the ghost windows outgrew
-    work.ghost; the Engine sizes the buffer again and calls again)."""
+    the same results as `run_serial` up to the order of force summation. Returns the number of steps
+    done; the status is left in clk.ctr[0].status (GHOST_GROW: the lists were rebuilt and the ghost
+    windows outgrew work.ghost; the Engine sizes the buffer again and calls again)."""
     h = bundle(ref, LISTS)
     law = bundle(ref, LAW)
     work = bundle(ref, WORK)

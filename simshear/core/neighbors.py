@@ -117,11 +117,11 @@ def _fill_grid(pos, n, frame, nx, ny, buf):
 
 @njit(**JIT_STEP)
 def build_rows(i0, i1, sref, grid, skin):
-    """Half Verlet rows i0..i1-1 of the scratch lists of h (`Lists`) of the state `sref` (`dispatch.state`), each partner's history row carried
-    over from the old rows, over the `cell_grid` result `grid` (skin m); in a periodic cell the partners
-    are found through the cell's images (the rows of cells across the top and bottom shifted by the
-    offset). Returns the largest number of partners any of these rows needed (> slots means overflow).
-    A kernel (slot K_ROWS) that the serial and the parallel rebuild call by address."""
+    """Half Verlet rows i0..i1-1 of the scratch lists of h (`Lists`) of the state `sref` (`dispatch.state`),
+    each partner's history row carried over from the old rows, over the `cell_grid` result `grid` (skin m);
+    in a periodic cell the partners are found through the cell's images (the rows of cells across the top
+    and bottom shifted by the offset). Returns the largest number of partners any of these rows needed (>
+    slots means overflow). A kernel (slot K_ROWS) that the serial and the parallel rebuild call by address."""
     b = bundle(sref, BODIES)
     h = bundle(sref, LISTS)
     cell = bundle(sref, BOUNDARY).cell
