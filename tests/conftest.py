@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import subprocess
@@ -14,22 +16,35 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def simshear(*args, cwd: Path | str | None = None) -> subprocess.CompletedProcess:
+    """`simshear ARGS` through the console script's own entry point (`simshear.cli.main`) in this
+    process, stdout and stderr captured as text: the exit code and the messages a user at the shell
+    gets, without a new interpreter's start (about 0.4 s for `validate`, 1.5 s for a run or an
+    analysis: its imports and the kernels loaded from numba's cache). An exception that escapes `main`
+    (a traceback at the shell) fails the test as it is raised. What needs a process of its own stays
+    in a subprocess: signals, a lock held by another process, the interpreter's exit status, imports."""
+    from simshear.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    try:
+        os.chdir(cwd or ROOT)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main([str(a) for a in args])
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(["simshear", *map(str, args)], code, out.getvalue(), err.getvalue())
+
+
 def validate_config(tmp_path: Path, data: dict, *sets: str) -> subprocess.CompletedProcess:
-    """`simshear validate` of the config `data` (written as YAML in tmp_path) with `--set` overrides,
-    in a subprocess: what a user at the shell gets (exit code, stderr)."""
+    """`simshear validate` of the config `data` (written as YAML in tmp_path) with `--set` overrides
+    (`simshear`: in this process, the exit code and stderr a user at the shell gets)."""
     import yaml
 
     path = tmp_path / "config.yaml"
     path.write_text(yaml.safe_dump(data))
     args = [x for s in sets for x in ("--set", s)]
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", "validate", str(path), *args],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=ROOT,
-        check=False,
-    )
+    return simshear("validate", path, *args)
 
 
 @pytest.fixture(scope="session")
@@ -37,11 +52,8 @@ def tiny_run(tmp_path_factory) -> Path:
     """One complete run of configs/tiny.yaml through the command line, made once per test process;
     the tests only read it (copies go to their own tmp_path)."""
     out = tmp_path_factory.mktemp("run") / "tiny.h5"
-    subprocess.run(
-        [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out), "--quiet"],
-        check=True,
-        cwd=ROOT,
-    )
+    res = simshear("run", ROOT / "configs/tiny.yaml", "-o", out, "--quiet")
+    assert res.returncode == 0, res.stderr
     return out
 
 

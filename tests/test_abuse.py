@@ -18,7 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear import config as cfgmod
 from simshear.cli import main
@@ -31,7 +31,12 @@ DENSE = str(ROOT / "configs/oda_dense.yaml")
 SHORT = ["--set", "shear.target_shear_strain=0.02", "--set", "output.frame_strains=[0.0, 0.01]"]
 
 
-def cli(*args, cwd=None, timeout=180) -> subprocess.CompletedProcess:
+def cli(*args, cwd=None, timeout=180, process=False) -> subprocess.CompletedProcess:
+    """`simshear ARGS` in this process (conftest's `simshear`: the same exit codes and messages), or in
+    a subprocess of its own (`process=True`) where the test is about another process: a lock held by
+    this one, signals."""
+    if not process:
+        return simshear(*args, cwd=cwd)
     return subprocess.run(
         [sys.executable, "-m", "simshear", *map(str, args)],
         capture_output=True,
@@ -156,9 +161,9 @@ def test_overwrite_replaces_the_old_run(copy_of):
 def test_a_second_writer_is_refused_while_the_file_is_locked(tmp_path):
     out = tmp_path / "busy.h5"
     with run_lock(out):
-        res = cli("run", TINY, "-o", out, "--quiet")
+        res = cli("run", TINY, "-o", out, "--quiet", process=True)
         refused(res, 4, str(out), "another simshear process", str(os.getpid()))
-        res = cli("run", "--resume", out, "--quiet")
+        res = cli("run", "--resume", out, "--quiet", process=True)
         refused(res, 4, "another simshear process")
     assert not out.exists() and not (tmp_path / "busy.h5.lock").exists()
     with run_lock(out):  # released and removed: it can be taken again
@@ -189,7 +194,19 @@ def test_a_removed_lock_never_lets_two_runs_interleave(tmp_path):
         while time.time() < deadline and out.stat().st_ino == first:  # the next flush: 6 s to the one after
             time.sleep(0.02)
         (tmp_path / "x.h5.lock").unlink()
-        b = cli("run", TINY, "-o", out, "--quiet", "--overwrite", "--set", "seed=2", *SHORT, timeout=300)
+        b = cli(
+            "run",
+            TINY,
+            "-o",
+            out,
+            "--quiet",
+            "--overwrite",
+            "--set",
+            "seed=2",
+            *SHORT,
+            timeout=300,
+            process=True,
+        )
         if b.returncode == 0:  # B locked first: A stops at its next flush, without writing
             _, err_a = a.communicate(timeout=60)
             # A's flush finds its lock gone, or (when B's run ended first and its lock went with it) the

@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear.analysis import ensemble as E
 from simshear.analysis.claims import paper_claims
@@ -179,21 +177,14 @@ def tiny_runs(tmp_path_factory):
     d = tmp_path_factory.mktemp("ens")
     runs = {"s3": ["--set", "seed=3"], "s4": ["--set", "seed=4"], "mu": ["--set", "shear.friction=0.3"]}
     for name, extra in runs.items():
-        subprocess.run(
-            [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(d / f"{name}.h5"),
-             "--quiet", *extra],
-            check=True, cwd=ROOT,
-        )  # fmt: skip
+        res = simshear("run", ROOT / "configs/tiny.yaml", "-o", d / f"{name}.h5", "--quiet", *extra)
+        assert res.returncode == 0, res.stderr
     return d
 
 
 def test_analyze_realisations_adds_an_ensemble(tiny_runs, tmp_path):
     out = tmp_path / "o"
-    r = subprocess.run(
-        [sys.executable, "-m", "simshear", "analyze", *(str(tiny_runs / f"{n}.h5") for n in ("s3", "s4", "mu")),
-         "-o", str(out)],
-        capture_output=True, text=True, cwd=ROOT,
-    )  # fmt: skip
+    r = simshear("analyze", *(tiny_runs / f"{n}.h5" for n in ("s3", "s4", "mu")), "-o", out)
     assert r.returncode == 0, r.stderr
     assert "ensemble tiny: 2 realisations (tiny, tiny-2)" in r.stdout
     assert "differ from runs tiny, tiny-2 in more than seed and name (shear.friction: 0.4 vs 0.3)" in r.stdout

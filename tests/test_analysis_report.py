@@ -7,13 +7,11 @@ import csv
 import json
 import math
 import shutil
-import subprocess
-import sys
 
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import simshear
 from synthetic import tensor_from_invariants
 
 from simshear.analysis import report
@@ -37,9 +35,7 @@ SUMMARY_KEYS = [
 
 
 def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", *map(str, args)], capture_output=True, text=True, cwd=ROOT
-    )
+    return simshear(*args)  # in this process: the exit code and messages of the command line
 
 
 def _read_csv(path):

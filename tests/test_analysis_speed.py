@@ -13,13 +13,11 @@ from __future__ import annotations
 import io
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear.analysis import cache, per_run, report
 from simshear.errors import RunFileError
@@ -36,11 +34,15 @@ def seeds(tmp_path_factory) -> dict:
     out = {}
     for s, sets in [(s, [f"seed={s}"]) for s in SEEDS] + [("mu", ["seed=3", "shear.friction=0.3"])]:
         out[s] = d / f"s{s}.h5"
-        subprocess.run(
-            [sys.executable, "-m", "simshear", "run", str(ROOT / "configs/tiny.yaml"), "-o", str(out[s]),
-             "--quiet", *(x for v in sets for x in ("--set", v))],
-            check=True, cwd=ROOT,
-        )  # fmt: skip
+        res = simshear(
+            "run",
+            ROOT / "configs/tiny.yaml",
+            "-o",
+            out[s],
+            "--quiet",
+            *(x for v in sets for x in ("--set", v)),
+        )
+        assert res.returncode == 0, res.stderr
     return out
 
 
@@ -301,18 +303,11 @@ def test_a_worker_reports_a_damaged_run_as_the_serial_analysis_does(seeds, tmp_p
 
 def test_the_command_line_takes_jobs_figures_and_no_cache(seeds, tmp_path):
     runs = _copies(seeds, tmp_path / "runs", (3, 4))
-    r = subprocess.run(
-        [sys.executable, "-m", "simshear", "analyze", *map(str, runs), "-o", str(tmp_path / "o"), "-j", "2",
-         "--figures", "none", "--no-cache"],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
-    )  # fmt: skip
+    r = simshear("analyze", *runs, "-o", tmp_path / "o", "-j", "2", "--figures", "none", "--no-cache")
     assert r.returncode == 0, r.stderr
     assert "figures: none" in r.stdout and not _pngs(tmp_path / "o")
     assert not list((tmp_path / "runs").glob("*.npz"))
-    r = subprocess.run(
-        [sys.executable, "-m", "simshear", "analyze", str(runs[0]), "-j", "0"],
-        capture_output=True, text=True, cwd=ROOT, timeout=60,
-    )  # fmt: skip
+    r = simshear("analyze", runs[0], "-j", "0")
     assert r.returncode == 2 and "-j 0" in r.stderr and "Traceback" not in r.stderr
 
 

@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import conftest
 import numpy as np
 import pytest
 
@@ -72,8 +73,7 @@ def api_run(tmp_path_factory):
     out = d / "tiny.h5"
     result = simshear.run(simshear.load_config(TINY), out, progress="off")
     cli = d / "cli"
-    subprocess.run([sys.executable, "-m", "simshear", "analyze", str(out), "-o", str(cli)], check=True,
-                   capture_output=True, cwd=ROOT)  # fmt: skip
+    assert conftest.simshear("analyze", out, "-o", cli).returncode == 0
     return result, out, cli
 
 
@@ -221,8 +221,7 @@ def test_the_tutorial_notebook_runs_and_shows_the_command_lines_numbers(tmp_path
     start = text.index('{\n "first_peak_stress_ratio"')
     printed = json.loads(text[start : text.index("}", start) + 1])
     cli = tmp_path / "cli_check"
-    subprocess.run([sys.executable, "-m", "simshear", "analyze", str(tiny_run), "-o", str(cli)], check=True,
-                   capture_output=True, cwd=ROOT)  # fmt: skip
+    assert conftest.simshear("analyze", tiny_run, "-o", cli).returncode == 0
     summary = json.loads((cli / "summary.json").read_text())
     assert printed["first_peak_stress_ratio"] == summary["first_peak_stress_ratio"]
     assert printed["critical_state.M"] == summary["critical_state"]["M"]

@@ -6,7 +6,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear.cli import main
 
@@ -64,10 +64,11 @@ def test_bad_input_exits_2_without_traceback(tmp_path, case, text, args, key, co
     else:
         (tmp_path / "c.yaml").write_text(text)
         path = str(tmp_path / "c.yaml")
+    # in this process (conftest's `simshear`); the exit codes of the interpreter are run_cli's tests
     res = (
-        run_cli(command, path, *args, "-o", str(tmp_path / "o.h5"))
+        simshear(command, path, *args, "-o", tmp_path / "o.h5")
         if command == "run"
-        else run_cli(command, path, *args)
+        else simshear(command, path, *args)
     )
     assert res.returncode == 2, res.stderr
     assert key in res.stderr, res.stderr

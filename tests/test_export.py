@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import importlib.util
 import re
-import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -14,7 +13,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear.cli import main
 from simshear.io import export as export_module
@@ -169,9 +168,7 @@ def test_vtp_and_pvd_read_back_with_vtk(tiny_run, tmp_path):
 
 
 def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", *map(str, args)], capture_output=True, text=True, cwd=ROOT
-    )
+    return simshear(*args)  # in this process: the exit code and messages of the command line
 
 
 def test_export_bad_input_is_one_line(tiny_run, tmp_path):

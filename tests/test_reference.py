@@ -12,6 +12,7 @@ import typing
 from pathlib import Path
 
 import pytest
+from conftest import simshear
 from pydantic import BaseModel
 
 from simshear import reference
@@ -128,8 +129,7 @@ def test_every_shipped_config_names_its_schema_and_validates_against_it():
 
 
 def _cli(*args: str, cwd=ROOT) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "simshear", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120, check=False)  # fmt: skip
+    return simshear(*args, cwd=cwd)  # in this process: the exit code and messages of the command line
 
 
 def test_schema_command_prints_and_writes(tmp_path):

@@ -11,7 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 from matplotlib.image import imread
 
 from simshear import render as rd
@@ -137,9 +137,7 @@ def test_mp4_movie_has_every_frame(tiny_run, tmp_path):
 
 
 def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", *map(str, args)], capture_output=True, text=True, cwd=ROOT
-    )
+    return simshear(*args)  # in this process: the exit code and messages of the command line
 
 
 @pytest.mark.parametrize(

@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 import re
 import subprocess
-import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear import config as cfgmod
 from simshear.core import OVERLAP, NumericalError
@@ -50,10 +49,8 @@ def run_tiny(tmp_path, extra: list[str], name: str = "run"):
     return cfg, sim, read_run(out)
 
 
-def cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", *args], capture_output=True, text=True, timeout=timeout
-    )
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return simshear(*args)  # in this process: the exit code and messages of the command line
 
 
 def assert_sane(cfg, run, servo_tol: float = 0.03) -> dict:

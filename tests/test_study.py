@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear import config as cfgmod
 from simshear import study
@@ -64,10 +64,8 @@ def test_parse_knob_errors_name_the_knob_and_what_is_allowed(text, needle):
 
 
 def _study_cli(*args: str) -> subprocess.CompletedProcess:
-    """`simshear study` in a subprocess, output captured."""
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", "study", *args], capture_output=True, text=True, timeout=120
-    )
+    """`simshear study` in this process (conftest's `simshear`), output captured."""
+    return simshear("study", *args)
 
 
 def test_unknown_knob_exits_2_without_traceback(tmp_path):

@@ -21,7 +21,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, simshear
 
 from simshear import config as cfgmod
 from simshear import sweep as sw
@@ -35,7 +35,10 @@ PEAK = "peaks.stress_ratio.max_y"  # the largest q/p, a summary scalar of simshe
 
 
 def sweep_cli(out: Path, *args: str, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
-    """`simshear sweep` of the test sweep into `out`, in a subprocess."""
+    """`simshear sweep` of the test sweep into `out`: in this process (conftest's `simshear`), or in a
+    subprocess when an environment is given."""
+    if env is None:
+        return simshear("sweep", TINY, *GRID, *SHORT, "-o", out, *args)
     return subprocess.run(
         [sys.executable, "-m", "simshear", "sweep", TINY, *GRID, *SHORT, "-o", str(out), *args],
         capture_output=True,
@@ -143,24 +146,7 @@ def test_plan_is_the_product_times_the_seeds(tmp_path):
 )
 def test_bad_grids_exit_2_before_any_run_naming_the_key(tmp_path, grid, needle):
     out = tmp_path / "sweep"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "simshear",
-            "sweep",
-            TINY,
-            "-g",
-            "shear.normal_stress=1e5",
-            "-g",
-            grid,
-            "-o",
-            str(out),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    r = simshear("sweep", TINY, "-g", "shear.normal_stress=1e5", "-g", grid, "-o", out)
     assert r.returncode == 2, r.stderr
     assert needle in r.stderr
     assert "Traceback" not in r.stderr
@@ -229,8 +215,7 @@ def test_second_sweep_does_no_work(reference):
 def test_failed_run_is_reported_and_not_rerun_unless_asked(tmp_path):
     out = tmp_path / "fail"
     args = ["-g", "numerics.max_overlap_ratio=0.25,0.002", *SHORT, "-o", str(out), "-j", "1"]
-    cmd = [sys.executable, "-m", "simshear", "sweep", TINY, *args]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    r = simshear("sweep", TINY, *args)
     assert r.returncode == 3
     assert "failed:" in r.stdout and "exit 3: excessive overlap" in r.stdout and "--retry-failed" in r.stdout
     rows = list(csv.DictReader((out / "runs.csv").open()))
@@ -238,10 +223,10 @@ def test_failed_run_is_reported_and_not_rerun_unless_asked(tmp_path):
     assert "excessive overlap" in rows[1]["message"]
     failed = out / f"{rows[1]['hash']}.h5"
     mtime = failed.stat().st_mtime_ns
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    r = simshear("sweep", TINY, *args)
     assert r.returncode == 3 and "ran 0 now" in r.stdout
     assert failed.stat().st_mtime_ns == mtime  # not rerun
-    r = subprocess.run([*cmd, "--retry-failed"], capture_output=True, text=True, timeout=120)
+    r = simshear("sweep", TINY, *args, "--retry-failed")
     assert r.returncode == 3 and "ran 1 now" in r.stdout  # rerun (and fails again: it is deterministic)
     assert failed.stat().st_mtime_ns != mtime
 
@@ -449,12 +434,7 @@ def test_analyze_sweep_directory(reference, tmp_path):
 
 
 def test_analyze_of_a_directory_without_runs_csv_exits_4(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "simshear", "analyze", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    r = simshear("analyze", tmp_path)
     assert r.returncode == 4 and "runs.csv" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -609,12 +589,7 @@ def test_two_sweeps_on_one_directory_share_it(tmp_path):
 
 
 def _analyze_dir(d: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", "analyze", str(d), "-o", str(d / "an")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    return simshear("analyze", d, "-o", d / "an")
 
 
 def _copy_sweep(reference: Path, to: Path) -> Path:
