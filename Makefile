@@ -86,14 +86,20 @@ docs-serve: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 # Fast suite (a few minutes on 2 cores); slow validation runs are marked `slow`.
+# The tests write byte-code even where PYTHONDONTWRITEBYTECODE is set (as on the development machine):
+# without it, each test worker compiles simshear's modules and rewrites the asserts of every test module
+# again (pytest keeps them in __pycache__; collection takes 7 s of CPU per worker instead of 2), and every
+# `simshear` the tests start compiles the modules it imports (0.2 s of its 1.2 s of imports).
+PYTEST := PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow" -n 2 --dist worksteal $(PYTEST_ARGS)
+	$(PYTEST) -m "not slow" -n 2 --dist worksteal $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -m slow -n 2 --dist worksteal $(PYTEST_ARGS)
+	$(PYTEST) -m slow -n 2 --dist worksteal $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -n 2 --dist worksteal $(PYTEST_ARGS)
+	$(PYTEST) -n 2 --dist worksteal $(PYTEST_ARGS)
 
 # The paper's dense test end to end: run, then analyse (a rerun replaces out/oda_dense.h5, kept until
 # the new run has written its first data).

@@ -41,6 +41,7 @@ from simshear.core import (
 )
 from simshear.core import cache as _cache
 from simshear.core import laws as _laws  # noqa: F401 (registers the sub-models)
+from simshear.core import type_memo as _type_memo
 from simshear.core.dispatch import (
     K_CHUNK,
     K_CLOSE,
@@ -107,6 +108,7 @@ def _core_dispatchers():
 
 _cache.lock_numba_index()
 _cache.ensure_fresh(_core_dispatchers())
+_type_memo.install()  # a cold compile -21% (simshear.core.type_memo)
 
 #: default timestep as a fraction of `critical_timestep`: 0.2 keeps a dashpot impact within 0.5% of the
 #: closed form (the leapfrog alone is 0.64% off in contact duration at 0.8); see tests/test_core_impact.py.
