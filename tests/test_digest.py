@@ -23,8 +23,8 @@ of the 134 datasets differ (tried once on the core branch, Dec 2026, then revert
 tangential increment `(kt * k.dt) * k.vt` into `kt * (k.dt * k.vt)` moved no bit: with fastmath's
 `reassoc` LLVM is free to evaluate both alike, and does (the comment in linear.py says so).
 
-Cost: about 4 s (the run) with the generic kernels in the cache, plus 14 to 18 s of CPU (22 to 28 s wall
-on the shared 2-core machine) to compile them when the cache is empty (a fresh clone, CI); the cache is
+Cost: about 4 s (the run) with the generic kernels in the cache, about 9 s in all when it compiles them
+(the cache empty: a fresh clone, CI; 12 to 23 s before numba's typing was remembered); the cache is
 kept in pytest's cache folder (.pytest_cache/d/numba-generic), numba keys its entries by CPU name and
 features, and `simshear.core.cache` empties it when the core's sources change.
 
