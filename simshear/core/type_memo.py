@@ -26,11 +26,15 @@ from __future__ import annotations
 
 import os
 
-from numba.core.target_extension import get_local_target
 from numba.core.types import functions as _functions
 
+try:  # numba internals (0.68.1, measured here, has both); without them numba types as it always did
+    from numba.core.target_extension import get_local_target
+except ImportError:  # pragma: no cover - another numba
+    get_local_target = None
+
 #: numba's own resolution, kept for the misses and for `uninstall`
-NUMBAS_OWN = _functions.BaseFunction.get_call_type
+NUMBAS_OWN = getattr(_functions.BaseFunction, "get_call_type", None)
 
 #: (function type, typing context, target, argument types, keyword types) -> signature
 _memo: dict[tuple, object] = {}
@@ -55,9 +59,13 @@ def _get_call_type(self, context, args, kws):
 
 
 def install() -> bool:
-    """Remember numba's resolutions of calls from now on (unless SIMSHEAR_NUMBA_TYPE_MEMO=0); idempotent.
-    Returns whether the memo is in place."""
-    if os.environ.get("SIMSHEAR_NUMBA_TYPE_MEMO", "1") == "0":
+    """Remember numba's resolutions of calls from now on (unless SIMSHEAR_NUMBA_TYPE_MEMO=0, or a numba
+    without the internals it wraps); idempotent. Returns whether the memo is in place."""
+    if (
+        os.environ.get("SIMSHEAR_NUMBA_TYPE_MEMO", "1") == "0"
+        or NUMBAS_OWN is None
+        or get_local_target is None
+    ):
         return False
     _functions.BaseFunction.get_call_type = _get_call_type
     return True
