@@ -9,7 +9,7 @@ SIMSHEAR_NUMBA_TYPE_MEMO=0, and its instructions compared one by one (symbol nam
 version counters, which differ when fewer templates are tried; they are normalised away). The core's
 own kernels were compared the same way when the memo was written (96 functions of eight variants,
 35,553 instructions, all identical: the module docstring); a test of that would compile them twice
-(about 80 s), so the tests here use a kernel of their own and the digest test (tests/test_digest.py)
+(42 s of CPU without the memo and 31 s with it), so the tests here use a kernel of their own and the digest test (tests/test_digest.py)
 guards the core's results bit for bit.
 """
 

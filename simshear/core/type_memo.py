@@ -17,7 +17,7 @@ already stored, in the function type, the implementation that lowering looks up 
 Failures are not remembered (each raises as before). Measured (Dec 2026, numba 0.68.1): the machine
 code of all 96 functions of the eight variants is the same instruction for instruction with and
 without the memo (only the version counters numba puts in symbol names differ), and a cold compile of
-the serial variant takes 40.1 G instructions instead of 50.7 G (callgrind, -21%).
+the serial variant takes 38.4 G instructions instead of 49.2 G (callgrind, the import subtracted: -22%).
 
 `SIMSHEAR_NUMBA_TYPE_MEMO=0` leaves numba's own resolution in place (for comparison or in doubt).
 """
