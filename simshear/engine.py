@@ -108,7 +108,7 @@ def _core_dispatchers():
 
 _cache.lock_numba_index()
 _cache.ensure_fresh(_core_dispatchers())
-_type_memo.install()  # a cold compile -21% (simshear.core.type_memo)
+_type_memo.install()  # a cold compile -22% (simshear.core.type_memo)
 
 #: default timestep as a fraction of `critical_timestep`: 0.2 keeps a dashpot impact within 0.5% of the
 #: closed form (the leapfrog alone is 0.64% off in contact duration at 0.8); see tests/test_core_impact.py.

@@ -34,18 +34,9 @@ N_RUNS = 8
 PEAK = "peaks.stress_ratio.max_y"  # the largest q/p, a summary scalar of simshear.analysis.report
 
 
-def sweep_cli(out: Path, *args: str, timeout: float = 300, env=None) -> subprocess.CompletedProcess:
-    """`simshear sweep` of the test sweep into `out`: in this process (conftest's `simshear`), or in a
-    subprocess when an environment is given."""
-    if env is None:
-        return simshear("sweep", TINY, *GRID, *SHORT, "-o", out, *args)
-    return subprocess.run(
-        [sys.executable, "-m", "simshear", "sweep", TINY, *GRID, *SHORT, "-o", str(out), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=env,
-    )
+def sweep_cli(out: Path, *args: str) -> subprocess.CompletedProcess:
+    """`simshear sweep` of the test sweep into `out`, in this process (conftest's `simshear`)."""
+    return simshear("sweep", TINY, *GRID, *SHORT, "-o", out, *args)
 
 
 def _env() -> dict[str, str]:
